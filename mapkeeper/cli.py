@@ -1,0 +1,66 @@
+"""The command line: parse, call, print. Nothing here computes.
+
+Commands are grouped as in DESIGN.md (`mapkeeper NOUN VERB`, plus top-level
+verbs for the spec). Each group lives in :mod:`mapkeeper.commands` and only
+registers its parser here; handlers import their heavy modules lazily so that
+`mapkeeper validate` and `render` start fast. One user-facing error type
+(:class:`~mapkeeper.errors.MapkeeperError`) is caught once, printed as one or two
+lines, and turned into its exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from mapkeeper import __version__
+from mapkeeper.commands import GROUPS
+from mapkeeper.errors import MapkeeperError
+
+__all__ = ["build_parser", "main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with exit code 2 and a one-line message for usage errors (its default too, made explicit)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full parser with every command group registered."""
+    parser = _Parser(
+        prog="mapkeeper",
+        description="One typed spec per ROS 2 robot: render its slam_toolbox / Nav2 / systemd files, "
+        "keep its map safe, check its recorded drives.",
+    )
+    parser.add_argument("--version", action="version", version=f"mapkeeper {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for register in GROUPS:
+        register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; return its exit code (0 done, 1 check found a problem, 2 bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = getattr(args, "handler", None)
+    if handler is None:  # a group given without its verb
+        parser.parse_args([*(argv if argv is not None else sys.argv[1:]), "--help"])
+        return 2
+    try:
+        code = handler(args)
+    except MapkeeperError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        if os.environ.get("MAPKEEPER_DEBUG"):
+            raise
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    return int(code or 0)

@@ -1,0 +1,161 @@
+"""Load a robot spec file: YAML with line numbers -> validated :class:`RobotSpec`.
+
+This is the one boundary where pydantic's ValidationError becomes a
+:class:`~mapkeeper.errors.SpecError` whose lines read
+``specs/rosorin.yaml:14: slam.overrides.max_laser_range: <why>``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from mapkeeper.errors import SpecError
+from mapkeeper.schema.models import RobotSpec
+
+__all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
+
+Loc = tuple[str | int, ...]
+
+
+@dataclass(frozen=True)
+class Located:
+    """A finding with its place in the file."""
+
+    field: str
+    message: str
+    line: int | None
+
+    def format(self, path: Path) -> str:
+        """``file:line: field: message``."""
+        where = f"{path}:{self.line}" if self.line is not None else f"{path}"
+        return f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
+
+
+@dataclass(frozen=True)
+class LoadedSpec:
+    """A validated spec with where it came from: path, content hash and warnings."""
+
+    spec: RobotSpec
+    path: Path
+    sha256: str
+    warnings: list[Located] = field(default_factory=list)
+    lines: dict[Loc, int] = field(default_factory=dict, repr=False)
+
+    @property
+    def short_hash(self) -> str:
+        """First 12 hex digits of the spec file's sha256 (written into generated headers)."""
+        return self.sha256[:12]
+
+    def line_of(self, *loc: str | int) -> int | None:
+        """Line of the deepest known key on ``loc`` (for messages raised after loading)."""
+        return _line_for(self.lines, tuple(loc))
+
+
+class _LineLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys (the last one would silently win)."""
+
+
+def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
+    try:
+        node = yaml.compose(text, Loader=_LineLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise SpecError(f"not valid YAML: {problem}", path=path, line=line) from None
+    lines: dict[Loc, int] = {}
+    if node is None:
+        return None, lines
+    return _build(node, (), lines, path), lines
+
+
+def _build(node: yaml.Node, loc: Loc, lines: dict[Loc, int], path: Path) -> Any:
+    lines.setdefault(loc, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        out: dict[Any, Any] = {}
+        for key_node, value_node in node.value:
+            key = _LineLoader(b"").construct_object(key_node, deep=True)
+            if key in out:
+                raise SpecError(
+                    f"duplicate key {key!r}: YAML keeps only the last one, so the first is silently lost",
+                    path=path,
+                    line=key_node.start_mark.line + 1,
+                )
+            child: Loc = (*loc, key)
+            lines[child] = key_node.start_mark.line + 1
+            out[key] = _build(value_node, child, lines, path)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_build(v, (*loc, i), lines, path) for i, v in enumerate(node.value)]
+    return _LineLoader(b"").construct_object(node, deep=True)
+
+
+def _line_for(lines: dict[Loc, int], loc: Loc) -> int | None:
+    while loc:
+        if loc in lines:
+            return lines[loc]
+        loc = loc[:-1]
+    return lines.get(())
+
+
+def _dotted(loc: Loc) -> str:
+    return ".".join(str(p) for p in loc)
+
+
+def _clean_loc(loc: tuple[Any, ...]) -> Loc:
+    # pydantic adds union-member and validator tags ("float", "list[int]", "function-after[...]")
+    # to the location; they are not keys of the file.
+    out: list[str | int] = []
+    for part in loc:
+        if isinstance(part, str) and ("[" in part or part in {"bool", "int", "float", "str"}):
+            continue
+        out.append(part)
+    return tuple(out)
+
+
+def parse_spec(text: str, path: Path) -> LoadedSpec:
+    """Parse and validate spec ``text`` read from ``path``; raise SpecError listing every problem."""
+    data, lines = _compose(text, path)
+    warnings: list[tuple[str, str]] = []
+    try:
+        spec = RobotSpec.model_validate(data, context={"warnings": warnings, "lines": lines})
+    except ValidationError as exc:
+        problems: list[str] = []
+        first_line: int | None = None
+        seen: set[str] = set()
+        for err in exc.errors(include_url=False):
+            loc = _clean_loc(tuple(err["loc"]))
+            line = _line_for(lines, loc)
+            msg = str(err["msg"]).removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                msg = "unknown key (not part of the spec; check the spelling)"
+            item = Located(_dotted(loc), msg, line).format(path)
+            if item in seen:
+                continue
+            seen.add(item)
+            problems.append(item)
+            if first_line is None:
+                first_line = line
+        summary = problems[0] if len(problems) == 1 else f"{path}: {len(problems)} problems\n  " + "\n  ".join(problems)
+        raise SpecError(summary, problems=problems, line=first_line) from None
+    located = [Located(f, m, _line_for(lines, tuple(f.split(".")))) for f, m in warnings]
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return LoadedSpec(spec=spec, path=path, sha256=digest, warnings=located, lines=lines)
+
+
+def load_spec(path: Path | str) -> LoadedSpec:
+    """Read and validate the spec at ``path`` (SpecError on a missing file, bad YAML or invalid values)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SpecError("no such spec file", path=p) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(f"cannot read spec: {exc}", path=p) from None
+    return parse_spec(text, p)

@@ -1,0 +1,344 @@
+"""The robot spec: one YAML file per robot, loaded into these pydantic models.
+
+Every model forbids unknown keys (a typo must not silently fall back to a
+default on a robot). Cross-field rules are small ``_check_*`` validators whose
+messages say why the rule exists, usually a trap from the seed's field report
+or from FIELD_NOTES.md. Rules that the seed's own robot breaks on purpose are
+warnings, collected through the validation context (see :mod:`.loader`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+
+from mapkeeper.schema._types import (
+    AbsPath,
+    Bytes,
+    FrameId,
+    Meters,
+    MetersPositive,
+    Ratio,
+    SafeName,
+    Seconds,
+    TopicName,
+    UnitName,
+)
+
+__all__ = [
+    "Frames",
+    "GrowthGuard",
+    "Keeping",
+    "Keepout",
+    "KeepoutMaskYaml",
+    "Lidar",
+    "MappingPolicy",
+    "Maps",
+    "ParamValue",
+    "RobotInfo",
+    "RobotSpec",
+    "SaveAfterDrive",
+    "Services",
+    "Slam",
+    "SlamOverride",
+    "Topics",
+    "add_warning",
+]
+
+ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
+"""A value a ROS parameter may take in YAML (checked against the declared type by the slam table)."""
+
+
+def add_warning(info: ValidationInfo, field: str, message: str) -> None:
+    """Record a non-fatal finding; the loader turns it into ``file:line: field: message``."""
+    ctx = info.context
+    if isinstance(ctx, dict) and isinstance(ctx.get("warnings"), list):
+        ctx["warnings"].append((field, message))
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True)
+
+
+class RobotInfo(_Model):
+    """Who the robot is and where its generated files live on it."""
+
+    name: SafeName = Field(description="robot name; used in comments, unit descriptions and file names")
+    host: str = Field(
+        min_length=1,
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9.-]*$",
+        description="inventory host name (Ansible inventory_hostname)",
+    )
+    user: SafeName = Field(description="Linux user that runs ROS on the robot")
+    home: AbsPath = Field(description="that user's home directory")
+    ros_distro: Literal["humble"] = Field("humble", description="ROS 2 distribution on the robot")
+    workspace: AbsPath = Field(description="colcon workspace that holds the generated package files")
+    package: str = Field(
+        pattern=r"^[a-z][a-z0-9_]*$",
+        description="ROS package (in the workspace) that installs config/ and launch/ (REP 144 name)",
+    )
+
+
+class Lidar(_Model):
+    """The lidar as the hardware and its reader really behave."""
+
+    model: str = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
+    scan_topic: TopicName = Field("/scan", description="LaserScan topic slam_toolbox subscribes to")
+    range_min: Meters = Field(
+        ge=0, description="the reader's range_min: readings nearer are the robot's own body (self-returns)"
+    )
+    range_max: MetersPositive = Field(description="the farthest the hardware really reaches (m)")
+
+    @model_validator(mode="after")
+    def _check_ranges(self) -> Lidar:
+        if self.range_min >= self.range_max:
+            raise ValueError(
+                f"range_min {self.range_min} must be below range_max {self.range_max}: nothing would be left to map"
+            )
+        return self
+
+
+class Frames(_Model):
+    """The TF frames of the chain map -> odom -> base."""
+
+    map: FrameId = Field("map", description="fixed room frame, parent of map -> odom")
+    odom: FrameId = Field("odom", description="odometry frame")
+    base: FrameId = Field(description="robot base frame (the seed's robot has no base_footprint)")
+
+    @model_validator(mode="after")
+    def _check_distinct(self) -> Frames:
+        names = [self.map, self.odom, self.base]
+        if len(set(names)) != 3:
+            raise ValueError(f"frames map/odom/base must be three different frames, got {names}")
+        return self
+
+
+class SlamOverride(_Model):
+    """One slam_toolbox parameter changed against the stock set, with the reason written next to it."""
+
+    value: ParamValue | None = Field(
+        None, description="new value; omit for a derived parameter to keep the derived value and add a reason"
+    )
+    reason: str = Field(min_length=1, pattern=r"^[^\n#]*$", description="why (written as `# <robot>: <reason>`)")
+
+
+class Slam(_Model):
+    """slam_toolbox: version (the stock parameter set is the base), nodes, start order and overrides."""
+
+    version: Literal["2.6.10"] = Field(description="slam_toolbox release on the robot; selects the stock table")
+    mapping_node: Literal["async_slam_toolbox_node", "sync_slam_toolbox_node"] = Field(
+        "async_slam_toolbox_node", description="node that makes a first map from scratch"
+    )
+    kept_map_node: Literal["map_and_localization_slam_toolbox_node", "localization_slam_toolbox_node"] = Field(
+        "map_and_localization_slam_toolbox_node", description="node that runs on the kept graph"
+    )
+    start_order: Literal["safe", "seed"] = Field(
+        "safe",
+        description="safe: start without map_file_name, set_localization_mode(true), then deserialize the kept "
+        "graph at the start pose. seed: map_file_name + map_start_pose at launch (the first scan becomes a "
+        "permanent node before any supervisor call)",
+    )
+    overrides: dict[str, SlamOverride] = Field(
+        default_factory=dict, description="parameters changed against the stock set, each with a reason"
+    )
+    kept_map_parameters: dict[str, SlamOverride] = Field(
+        default_factory=dict,
+        description="extra parameters passed only to the kept-map node in the navigation launch",
+    )
+
+
+class Maps(_Model):
+    """The maps directory on the robot and the names of its files."""
+
+    directory: AbsPath = Field(description="the store: kept graph, live image, original, history")
+    original: SafeName = Field(description="the first map's base name (room_20260928)")
+    kept: SafeName = Field("room", description="kept graph base name: <kept>.posegraph + <kept>.data")
+    live: SafeName = Field("room_live", description="live image base name (localizer, keepout mask name)")
+    live_formats: list[Literal["pgm", "png"]] = Field(
+        default_factory=lambda: list[Literal["pgm", "png"]](["pgm"]),
+        min_length=1,
+        description="formats the live image is kept in",
+    )
+    history: int = Field(10, ge=1, le=1000, description="number of versions kept in history/")
+    home_pose: SafeName = Field("home_pose.json", description="home pose file in the maps directory")
+    last_pose: SafeName = Field("last_pose.json", description="last confirmed pose file in the maps directory")
+
+    @model_validator(mode="after")
+    def _check_names(self) -> Maps:
+        if len({self.original, self.kept, self.live}) != 3:
+            raise ValueError(
+                "original, kept and live must be different names: the original must stay untouched "
+                "and the live image must not overwrite the kept graph's files"
+            )
+        if len(set(self.live_formats)) != len(self.live_formats):
+            raise ValueError("live_formats lists a format twice")
+        return self
+
+
+class KeepoutMaskYaml(_Model):
+    """Values written into the mask's map_server YAML."""
+
+    mode: Literal["scale", "trinary", "raw"] = Field("scale", description="map_server mode of the mask")
+    negate: Literal[0, 1] = Field(0, description="0: black = occupied = keepout")
+    occupied_thresh: Ratio = Field(0.65)
+    free_thresh: Ratio = Field(0.25)
+
+    @model_validator(mode="after")
+    def _check_thresholds(self) -> KeepoutMaskYaml:
+        if not self.free_thresh < self.occupied_thresh:
+            raise ValueError(
+                f"free_thresh {self.free_thresh} must be below occupied_thresh {self.occupied_thresh}: "
+                "map_server would read every mask cell as occupied or free"
+            )
+        return self
+
+
+class Keepout(_Model):
+    """The room's keepout mask: how it is made and where Nav2 applies it."""
+
+    enabled: bool = Field(True, description="serve the mask and add the filter when the mask file exists")
+    home: tuple[Meters, Meters] = Field(description="flood-fill seed point in the map frame (home)")
+    free_rule: Literal["pixel", "nav2"] = Field(
+        "pixel",
+        description="pixel: image value >= free_min is free (the seed); nav2: free under the map's YAML",
+    )
+    free_min: int = Field(250, ge=1, le=255, description="pixel value from which a cell counts as free")
+    connectivity: Literal[4, 8] = Field(4, description="flood-fill neighbourhood (the seed used 4)")
+    mask: KeepoutMaskYaml = Field(default_factory=KeepoutMaskYaml)
+    costmaps: list[Literal["global_costmap", "local_costmap"]] = Field(
+        default_factory=lambda: list[Literal["global_costmap", "local_costmap"]](["global_costmap"]),
+        description="costmaps that get the KeepoutFilter",
+    )
+    filter_info_topic: TopicName = Field("/costmap_filter_info")
+    mask_topic: TopicName = Field("/keepout_filter_mask")
+
+    @field_validator("filter_info_topic", "mask_topic")
+    @classmethod
+    def _check_absolute(cls, v: str) -> str:
+        if not v.startswith("/"):
+            raise ValueError(
+                f"{v!r} must start with '/': in humble a relative name resolves under the costmap's "
+                "namespace (/global_costmap/...) and the filter never sees the mask"
+            )
+        return v
+
+    @field_validator("costmaps")
+    @classmethod
+    def _check_costmaps(cls, v: list[str]) -> list[str]:
+        if "local_costmap" in v:
+            raise ValueError(
+                "keepout on the local costmap: the mask is placed by TF each update and before localization "
+                "settles it lands under the robot ('Collision Ahead' on in-place turns); use global_costmap only"
+            )
+        if not v:
+            raise ValueError("costmaps is empty: the mask would be served but never applied")
+        return v
+
+
+class MappingPolicy(_Model):
+    """When the kept graph may grow."""
+
+    require_confirmed_pose: bool = Field(
+        True, description="map only while the scan confirms the pose (a wrong pose doubles the walls)"
+    )
+    require_unplugged: bool = Field(
+        True, description="never map while plugged in (charger or stand: wheels turning put phantom nodes in)"
+    )
+    confirm_fit: Ratio = Field(0.7, description="fit score at or above which the pose counts as confirmed")
+    lost_fit: Ratio = Field(0.5, description="fit score below which the pose counts as lost")
+
+    @model_validator(mode="after")
+    def _check_policy(self) -> MappingPolicy:
+        if not self.require_confirmed_pose:
+            raise ValueError(
+                "require_confirmed_pose must be true: a graph continued from a wrong start pose got "
+                "doubled walls (seed, 2026-10-02)"
+            )
+        if not self.require_unplugged:
+            raise ValueError(
+                "require_unplugged must be true: ten seconds of wheels spinning on the stand put phantom "
+                "nodes into the kept graph (seed, 2026-10-06)"
+            )
+        if self.lost_fit > self.confirm_fit:
+            raise ValueError(f"lost_fit {self.lost_fit} must not exceed confirm_fit {self.confirm_fit}")
+        return self
+
+
+class SaveAfterDrive(_Model):
+    """Save once a drive is over: wheels were on, now off, and the robot stood long enough."""
+
+    enabled: bool = True
+    stood_s: Seconds = Field(5.0, description="seconds standing with wheels off before the save")
+
+
+class GrowthGuard(_Model):
+    """Thresholds that stop a bad graph from replacing the kept one."""
+
+    min_ratio: Ratio = Field(
+        0.5,
+        description="refuse a graph smaller than this share of the kept one (a failed load maps from scratch)",
+    )
+    bytes_per_metre: Bytes = Field(262144, description="graph growth one metre of real driving can explain")
+    bytes_per_radian: Bytes = Field(131072, description="graph growth one radian of real turning can explain")
+    slack_bytes: Bytes = Field(1048576, description="growth always allowed (loop closures, rounding)")
+
+
+class Keeping(_Model):
+    """The map-keeping policy of the supervisor."""
+
+    mapping: MappingPolicy = Field(default_factory=MappingPolicy)
+    save_after_drive: SaveAfterDrive = Field(default_factory=SaveAfterDrive)
+    periodic_save_s: Seconds = Field(600.0, description="save at this interval while mapping")
+    growth_guard: GrowthGuard = Field(default_factory=GrowthGuard)
+
+
+class Services(_Model):
+    """systemd unit names on the robot (without .service)."""
+
+    base: UnitName = Field(description="the base: driver, lidar reader, EKF")
+    navigation: UnitName = Field(description="always-on navigation (slam_toolbox on the kept graph + Nav2)")
+    exploration: UnitName = Field(description="exploration / remap runs")
+    supervisor: UnitName = Field(description="mapkeeper supervise")
+    watchdog_s: Seconds = Field(30.0, description="WatchdogSec of the supervisor unit")
+
+    @model_validator(mode="after")
+    def _check_distinct(self) -> Services:
+        names = [self.base, self.navigation, self.exploration, self.supervisor]
+        if len(set(names)) != len(names):
+            raise ValueError(f"service names must be different, got {names}")
+        return self
+
+
+class Topics(_Model):
+    """Topics the supervisor reads and writes on the robot."""
+
+    pose: TopicName = Field("/amcl_pose", description="slam_toolbox's pose, remapped (volatile QoS)")
+    initialpose: TopicName = Field("/initialpose")
+    map: TopicName = Field("/map")
+    driver_state: TopicName = Field(
+        "/rosorin_board_driver/state", description="std_msgs/String JSON with enabled / plugged"
+    )
+    status: TopicName = Field("/nav/status", description="std_msgs/String JSON status record")
+
+
+class RobotSpec(_Model):
+    """One robot: the single source of truth for every file mapkeeper renders and every rule it enforces."""
+
+    spec_version: Literal[1] = Field(1, description="version of this spec format")
+    robot: RobotInfo
+    lidar: Lidar
+    frames: Frames
+    slam: Slam
+    maps: Maps
+    keepout: Keepout
+    keeping: Keeping = Field(default_factory=Keeping)
+    services: Services
+    topics: Topics = Field(default_factory=Topics)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _check_mapping(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            raise ValueError("a robot spec is a YAML mapping with robot, lidar, frames, slam, maps, ... sections")
+        return data

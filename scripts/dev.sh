@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# Developer entry point: the two commands of the README, and what CI runs.
+#   bash scripts/dev.sh demo   set up, then render the seed robot's files from specs/rosorin.yaml
+#   bash scripts/dev.sh test   set up (system packages too when root), then ruff, mypy and the whole test suite
+# Set-up is idempotent: the virtualenv (.venv) is reinstalled only when pyproject.toml changed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+VENV=${MAPKEEPER_VENV:-$ROOT/.venv}
+PY=${PYTHON:-python3}
+
+# Packages the tests use: systemd-analyze (unit checks), systemd-nspawn + debootstrap (real systemd
+# robots), sshd/ssh (Ansible over real SSH), shellcheck (generated scripts), the headers systemd-python
+# builds against, zstd (cached robot root tree).
+SYSTEM_PACKAGES=(systemd systemd-container debootstrap shellcheck libsystemd-dev pkg-config gcc python3-dev
+  openssh-server openssh-client iproute2 zstd rsync ca-certificates)
+
+system_setup() {
+  if [ "$(id -u)" != 0 ]; then
+    echo "dev.sh: not root: skipping system packages (${SYSTEM_PACKAGES[*]}); tests that need them skip" >&2
+    return 0
+  fi
+  local missing=()
+  for p in "${SYSTEM_PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    echo "dev.sh: installing ${missing[*]}" >&2
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  fi
+}
+
+python_setup() {
+  local stamp="$VENV/.mapkeeper-stamp" want
+  want=$(cat pyproject.toml | sha256sum | cut -c1-16)
+  if [ ! -x "$VENV/bin/python" ]; then
+    "$PY" -m venv "$VENV"
+  fi
+  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    "$VENV/bin/python" -m pip install -q --upgrade pip
+    "$VENV/bin/python" -m pip install -q -e ".[$1]"
+    # systemd-python builds from source against libsystemd; without the headers (not root) the
+    # notify tests skip instead of failing the whole set-up.
+    "$VENV/bin/python" -m pip install -q "systemd-python>=234" \
+      || echo "dev.sh: systemd-python not installed (needs libsystemd-dev, pkg-config, gcc)" >&2
+    echo "$want" >"$stamp"
+  fi
+}
+
+case "${1:-}" in
+  demo)
+    python_setup test
+    "$VENV/bin/mapkeeper" validate specs/rosorin.yaml
+    ;;
+  test)
+    system_setup
+    python_setup dev
+    "$VENV/bin/ruff" check .
+    "$VENV/bin/ruff" format --check .
+    "$VENV/bin/mypy"
+    shift
+    "$VENV/bin/python" -m pytest "$@"
+    ;;
+  *)
+    echo "usage: bash scripts/dev.sh demo|test [pytest args]" >&2
+    exit 2
+    ;;
+esac

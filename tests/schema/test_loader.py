@@ -1,0 +1,78 @@
+"""The spec loader: YAML with lines, errors that name file, line and field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mapkeeper.errors import SpecError
+from mapkeeper.schema import load_spec, parse_spec
+from tests.helpers import REPO
+
+
+def _seed_text() -> str:
+    return (REPO / "specs" / "rosorin.yaml").read_text()
+
+
+def test_seed_spec_loads() -> None:
+    loaded = load_spec(REPO / "specs" / "rosorin.yaml")
+    assert loaded.spec.robot.name == "rosorin"
+    assert loaded.spec.frames.base == "base_link"
+    assert len(loaded.sha256) == 64
+
+
+def test_unknown_key_names_file_line_and_field(tmp_path: Path) -> None:
+    text = _seed_text().replace("  model: COIN-D6\n", "  model: COIN-D6\n  modle: typo\n")
+    with pytest.raises(SpecError) as exc:
+        parse_spec(text, Path("specs/rosorin.yaml"))
+    line = text.splitlines().index("  modle: typo") + 1
+    assert f"specs/rosorin.yaml:{line}: lidar.modle: unknown key" in str(exc.value)
+
+
+def test_duplicate_key_is_an_error() -> None:
+    text = _seed_text().replace("  base: base_link", "  base: base_link\n  base: base_footprint")
+    with pytest.raises(SpecError, match="duplicate key 'base'"):
+        parse_spec(text, Path("x.yaml"))
+
+
+def test_bad_yaml_names_the_line() -> None:
+    with pytest.raises(SpecError, match=r"x.yaml:2: not valid YAML"):
+        parse_spec("robot:\n  name: a: b\n", Path("x.yaml"))
+
+
+def test_missing_file() -> None:
+    with pytest.raises(SpecError, match="no such spec file"):
+        load_spec(Path("/nonexistent/robot.yaml"))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "why"),
+    [
+        (
+            "filter_info_topic: /costmap_filter_info",
+            "filter_info_topic: costmap_filter_info",
+            "keepout.filter_info_topic",
+            "must start with '/'",
+        ),
+        (
+            "costmaps: [global_costmap]",
+            "costmaps: [global_costmap, local_costmap]",
+            "keepout.costmaps",
+            "local costmap",
+        ),
+        ("    free_thresh: 0.25", "    free_thresh: 0.7", "keepout.mask", "must be below occupied_thresh"),
+        ("  name: rosorin", "  name: 'ros orin'", "robot.name", "not safe as a file or unit name"),
+        ("  supervisor: rosorin-mapkeeper", "  supervisor: 'rosorin;rm'", "services.supervisor", "not safe"),
+        ("    require_unplugged: true", "    require_unplugged: false", "keeping.mapping", "phantom"),
+        ("  base: base_link", "  base: odom", "frames", "three different frames"),
+    ],
+)
+def test_rules_say_why(old: str, new: str, field: str, why: str) -> None:
+    text = _seed_text()
+    assert old in text
+    with pytest.raises(SpecError) as exc:
+        parse_spec(text.replace(old, new), Path("specs/rosorin.yaml"))
+    msg = str(exc.value)
+    assert f": {field}" in msg
+    assert why in msg
