@@ -97,6 +97,7 @@ services:
   exploration: rosorin-explore
   supervisor: rosorin-mapkeeper
   watchdog_s: 30.0
+  supervisor_backend: ros2
 
 topics:
   pose: /amcl_pose

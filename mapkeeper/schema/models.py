@@ -301,6 +301,11 @@ class Services(_Model):
     exploration: UnitName = Field(description="exploration / remap runs")
     supervisor: UnitName = Field(description="mapkeeper supervise")
     watchdog_s: Seconds = Field(30.0, description="WatchdogSec of the supervisor unit")
+    supervisor_backend: Literal["ros2", "sim"] = Field(
+        "ros2",
+        description="ros2: talk to slam_toolbox over rclpy (robots); sim: the slam_toolbox 2.6.10 simulator "
+        "(test robots without ROS 2)",
+    )
 
     @model_validator(mode="after")
     def _check_distinct(self) -> Services:
