@@ -1,0 +1,81 @@
+"""The map store: the kept pose graph, its history, atomic saves, restore. It must never lose a map.
+
+The robot's whole memory of its room is one slam_toolbox pose-graph pair
+(``room.posegraph`` + ``room.data``, 4 to 14 MB). slam_toolbox writes that pair in
+place with no temporary file and loads it by base name (``map_file_name`` /
+``deserialize_map``), so the store keeps every version immutable and only ever
+moves one pointer.
+
+Layout of the maps directory (``maps.directory`` in the spec)::
+
+    room.posegraph  -> .mapkeeper/current/room.posegraph     fixed relative symlinks: the paths
+    room.data       -> .mapkeeper/current/room.data          slam_toolbox loads, never rewritten
+    room_live.yaml  -> .mapkeeper/current/room_live.yaml     live image (localizer, keepout name)
+    room_live.pgm   -> .mapkeeper/current/room_live.pgm      (and .png per maps.live_formats)
+    room_20260928.*                                          the original: never touched
+    room_live_keepout.yaml(.mapid), home_pose.json(.mapid)   map identity sidecars (see below)
+    history/<stamp>/manifest.json + files                    immutable versions, newest N kept
+    history/quarantine/<stamp>/REASON.txt + files            refused saves, newest N kept
+    .mapkeeper/current -> ../history/<stamp>                 THE pointer: the kept version
+    .mapkeeper/objects/<sha256>                              content-addressed file bodies (0444)
+    .mapkeeper/staging/<id>/                                 where serialize_map / save_map write
+    .mapkeeper/lock                                          flock; holder's owner + pid inside
+
+Why an interruption at any instant leaves the old or the new complete pair:
+
+* A save never writes near the kept paths. ``begin_save`` hands out a staging
+  folder; slam_toolbox serializes into it, map_saver writes the image there.
+* ``commit`` verifies the staged files, hashes and fsyncs them, hard-links each
+  into ``objects/<sha256>`` (an existing identical object is reused: ten saves of
+  an unchanged 13.5 MB graph cost one copy), hard-links the objects into
+  ``history/.tmp-<stamp>/`` with a manifest (fsynced), renames that folder to
+  ``history/<stamp>`` and then swaps ``.mapkeeper/current`` with one
+  ``rename(2)`` of a fresh symlink, and fsyncs the directory. That rename is the
+  commit point. Before it, ``current`` names the old complete version; after it,
+  the new one. The kept names go through ``current``, so ``room.posegraph`` and
+  ``room.data`` always resolve into the same version folder: never a mix, never
+  nothing.
+* Only then is history rotated (a folder is renamed to ``.del-*`` before it is
+  deleted, so no half version is ever visible) and unreferenced objects (link
+  count 1) are dropped.
+* Whatever a killed writer left (staging folders, ``.tmp-*`` / ``.del-*`` folders,
+  a complete version newer than ``current`` that never became kept) is cleaned
+  up, or quarantined, by the next writer under the lock.
+
+slam_toolbox reading through the symlinks just opens the path; the kernel
+resolves the links. It resolves each file separately, so a pointer swap between
+its open of ``.posegraph`` and of ``.data`` could hand it two versions: that is
+why saves and restores take the store lock and restore refuses while
+navigation runs. Stored files are read-only (0444), so a process that still
+serializes to the kept base name (the seed's old supervisor did) fails with a
+permission error instead of rewriting history in place.
+
+A map identity (``<first map name>@<sha256[:12] of its graph>``) is recorded in
+every manifest; each save inherits it, a remap makes a new one. A keepout mask or
+home pose carries the identity it was made for in a ``<file>.mapid`` sidecar;
+:meth:`MapStore.check_identity` refuses one made for another map (another frame).
+"""
+
+from __future__ import annotations
+
+from mapkeeper.store.core import (
+    GuardRefused,
+    IdentityMismatch,
+    MapStore,
+    RemapResult,
+    RestoreResult,
+    SaveTransaction,
+)
+from mapkeeper.store.version import FileEntry, Problem, Version
+
+__all__ = [
+    "FileEntry",
+    "GuardRefused",
+    "IdentityMismatch",
+    "MapStore",
+    "Problem",
+    "RemapResult",
+    "RestoreResult",
+    "SaveTransaction",
+    "Version",
+]

@@ -1,0 +1,210 @@
+"""File-level building blocks of the store: hashing, durable links and renames, the store lock.
+
+Everything here works on one filesystem (the maps directory): hard links and
+renames never cross a mount, which is what makes them atomic.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import hashlib
+import json
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from mapkeeper.errors import StoreError, StoreLocked
+from mapkeeper.fsutil import fsync_dir
+
+__all__ = [
+    "HashCache",
+    "StoreLock",
+    "free_bytes",
+    "hash_file",
+    "os_error_message",
+    "replace_symlink",
+    "utc_now",
+]
+
+_CHUNK = 1 << 20
+
+
+def utc_now() -> datetime:
+    """The current time in UTC (stamps are UTC: robots change time zones, UTC never repeats an hour)."""
+    return datetime.now(timezone.utc)
+
+
+def hash_file(path: Path, *, fsync: bool = False) -> tuple[str, int]:
+    """sha256 hex digest and size of ``path`` in one read; optionally fsync it on the same descriptor."""
+    h = hashlib.sha256()
+    size = 0
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        while True:
+            chunk = os.read(fd, _CHUNK)
+            if not chunk:
+                break
+            h.update(chunk)
+            size += len(chunk)
+        if fsync:
+            os.fsync(fd)
+    finally:
+        os.close(fd)
+    return h.hexdigest(), size
+
+
+class HashCache:
+    """Hashes by inode: versions share inodes (hard links), so one verify reads each object once."""
+
+    def __init__(self) -> None:
+        self._seen: dict[tuple[int, int, int, int], str] = {}
+
+    def digest(self, path: Path) -> tuple[str, int]:
+        """sha256 and size of ``path``, read once per (device, inode, size, mtime)."""
+        st = path.stat()
+        key = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        if key not in self._seen:
+            self._seen[key] = hash_file(path)[0]
+        return self._seen[key], st.st_size
+
+
+def replace_symlink(link: Path, target: str) -> None:
+    """Point ``link`` at ``target`` with one atomic rename of a fresh symlink, then fsync the directory.
+
+    A reader opening ``link`` at any instant follows either the old target or the
+    new one; there is no moment without a link.
+    """
+    tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()
+    tmp.symlink_to(target)
+    tmp.replace(link)
+    fsync_dir(link.parent)
+
+
+def free_bytes(path: Path) -> int:
+    """Bytes an unprivileged writer may still use on the filesystem holding ``path``."""
+    st = os.statvfs(path)
+    return st.f_bavail * st.f_frsize
+
+
+def os_error_message(exc: OSError) -> str:
+    """A short text for an OSError, naming a full disk plainly."""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "no space left on the device (disk full)"
+    text = exc.strerror or str(exc)
+    return f"{text} ({exc.filename})" if exc.filename else text
+
+
+@dataclass(frozen=True)
+class Holder:
+    """Who holds the store lock (written into the lock file by the holder)."""
+
+    owner: str
+    pid: int
+    since: str
+
+    def describe(self) -> str:
+        """``supervisor (pid 1234, since 2026-10-06T15:37:09Z)``."""
+        return f"{self.owner} (pid {self.pid}, since {self.since})"
+
+
+class StoreLock:
+    """One exclusive ``flock`` on ``<store>/.mapkeeper/lock``; the holder writes its name and pid into it.
+
+    flock belongs to the open file description, so the kernel drops it when the
+    holder dies (even by SIGKILL): a crashed supervisor never leaves the store
+    locked. Re-entrant within one :class:`StoreLock` object.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd: int | None = None
+        self._depth = 0
+
+    @property
+    def held(self) -> bool:
+        """True while this object holds the lock."""
+        return self._depth > 0
+
+    def holder(self) -> Holder | None:
+        """The holder recorded in the lock file, or None when nobody recorded one."""
+        try:
+            raw = self.path.read_text(encoding="utf-8")
+            doc = json.loads(raw)
+            return Holder(str(doc["owner"]), int(doc["pid"]), str(doc["since"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
+    def is_locked(self) -> bool:
+        """True when someone (another process or another StoreLock here) holds the lock right now."""
+        if self._depth:
+            return True
+        try:
+            fd = os.open(self.path, os.O_RDONLY)
+        except FileNotFoundError:
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        finally:
+            os.close(fd)
+        return False
+
+    def acquire(self, owner: str, wait_s: float = 0.0) -> None:
+        """Take the lock, waiting up to ``wait_s`` seconds; StoreLocked names the holder when refused."""
+        if self._depth:
+            self._depth += 1
+            return
+        self.path.parent.mkdir(exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    os.close(fd)
+                    who = self.holder()
+                    by = who.describe() if who else "another process"
+                    waited = f" after waiting {wait_s:g} s" if wait_s > 0 else ""
+                    raise StoreLocked(
+                        f"the map store is locked by {by}{waited}: only one writer (supervisor, CLI, playbook) "
+                        "may change the maps at a time; try again when it is done",
+                        path=self.path.parent.parent,
+                    ) from None
+                time.sleep(0.02)
+        record = {"owner": owner, "pid": os.getpid(), "since": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ")}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        self._fd = fd
+        self._depth = 1
+
+    def release(self) -> None:
+        """Drop one level; the last one clears the holder record and unlocks."""
+        if not self._depth:
+            raise StoreError("store lock released but not held (a bug in the caller)")
+        self._depth -= 1
+        if self._depth:
+            return
+        fd, self._fd = self._fd, None
+        assert fd is not None
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)
+
+    @contextlib.contextmanager
+    def hold(self, owner: str, wait_s: float = 0.0) -> Iterator[None]:
+        """Context manager around :meth:`acquire` / :meth:`release`."""
+        self.acquire(owner, wait_s)
+        try:
+            yield
+        finally:
+            self.release()
