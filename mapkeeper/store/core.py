@@ -654,9 +654,7 @@ class MapStore:
                     path=source.path,
                 )
             before = self.identity()
-            files: dict[str, tuple[Path, FileEntry | None]] = {
-                n: (source.path / n, e) for n, e in source.files.items()
-            }
+            files: dict[str, tuple[Path, FileEntry | None]] = {n: (source.path / n, e) for n, e in source.files.items()}
             version, removed = self._commit_version(
                 files, why="restore", identity=source.identity, restored_from=stamp, note=f"restored from {stamp}"
             )
