@@ -1,12 +1,306 @@
-"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import)."""
+"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp).
+
+Every command takes ``--spec`` (default $MAPKEEPER_SPEC): the store is the spec's
+``maps.directory``. Restore, commit-remap and import refuse while the navigation
+unit is active (``systemctl is-active <services.navigation>``; $MAPKEEPER_SYSTEMCTL
+names another program to ask) or while another writer holds the store lock.
+"""
 
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+
+if TYPE_CHECKING:
+    from mapkeeper.store import MapStore, Version
 
 __all__ = ["register"]
 
 
+def _store(args: argparse.Namespace) -> MapStore:
+    from mapkeeper.schema import load_spec
+    from mapkeeper.store import MapStore
+
+    path = spec_path(args)
+    assert path is not None
+    return MapStore.from_spec(load_spec(path))
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.2f} MB"
+
+
+def _growth(v: Version, older: Version | None, kept_name: str) -> str:
+    if older is None:
+        return ""
+    d = v.graph_bytes(kept_name) - older.graph_bytes(kept_name)
+    base = older.graph_bytes(kept_name)
+    pct = f" ({100 * d / base:+.0f}%)" if base else ""
+    return f"{d / 1e6:+.2f} MB{pct}"
+
+
+def _list(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+
+    store = _store(args)
+    versions = store.versions()
+    problems = {v.stamp: store.verify_version(v) for v in versions}
+    if args.json:
+        docs = []
+        for v in versions:
+            d = v.to_json()
+            d["kept"] = v.kept
+            d["graph_bytes"] = v.graph_bytes(store.kept)
+            d["problems"] = [p.format() for p in problems[v.stamp]]
+            docs.append(d)
+        printer.emit_json(
+            {
+                "store": str(store.root),
+                "kept": next((v.stamp for v in versions if v.kept), None),
+                "legacy_files": [str(p) for p in store.legacy_files()],
+                "versions": docs,
+            }
+        )
+        return 0
+    rows = []
+    for i, v in enumerate(versions):
+        older = versions[i + 1] if i + 1 < len(versions) else None
+        graph = v.graph_bytes(store.kept)
+        image = sum(e.size for n, e in v.files.items() if n.startswith(f"{store.live}."))
+        ok = (
+            "ok"
+            if not problems[v.stamp]
+            else "; ".join(f"{p.kind} {p.where.rsplit('/', 1)[-1]}" for p in problems[v.stamp])
+        )
+        rows.append(
+            [
+                ("* " if v.kept else "  ") + v.stamp,
+                v.why,
+                _mb(graph),
+                _mb(image),
+                _growth(v, older, store.kept),
+                v.identity,
+                ok,
+            ]
+        )
+    printer.table(
+        f"map store {store.root} (* = kept)",
+        ["stamp", "why", "graph", "image", "growth", "identity", "verified"],
+        rows,
+    )
+    for p in store.legacy_files():
+        printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
+    if not versions:
+        printer.line("no versions yet: install the first map with `mapkeeper maps install-first NAME`")
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+
+    store = _store(args)
+    problems = store.verify()
+    versions = store.versions()
+    if args.json:
+        printer.emit_json(
+            {
+                "store": str(store.root),
+                "versions": len(versions),
+                "ok": not problems,
+                "problems": [{"where": p.where, "kind": p.kind, "detail": p.detail} for p in problems],
+            }
+        )
+    else:
+        for p in problems:
+            printer.line(p.format())
+        state = "ok" if not problems else f"{len(problems)} problem(s)"
+        printer.line(f"{store.root}: {len(versions)} version(s) checked against their manifests: {state}")
+    return 1 if problems else 0
+
+
+def _install_first(args: argparse.Namespace) -> int:
+    import datetime
+
+    from mapkeeper import printer
+
+    store = _store(args)
+    name = args.name or store.original
+    if not store.install_first(name):
+        p = store.kept_paths[0]
+        try:
+            st = p.stat()
+            when = datetime.datetime.fromtimestamp(st.st_mtime).strftime("%b %d %H:%M")
+            printer.line(f"kept graph exists: {p} ({st.st_size} bytes, {when}); nothing copied")
+        except OSError:
+            printer.line(f"kept graph exists: {p} (link into the store); nothing copied")
+        return 0
+    v = store.kept_version()
+    assert v is not None
+    for n in sorted(v.files):
+        printer.line(f"'{store.root / name}{Path(n).suffix}' -> '{store.root / n}'")
+    printer.line(f"kept graph installed from {name} (version {v.stamp}, identity {v.identity})")
+    return 0
+
+
+def _restore(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+
+    store = _store(args)
+    r = store.restore(args.stamp)
+    if args.json:
+        printer.emit_json(
+            {
+                "kept": r.version.stamp,
+                "restored_from": r.source.stamp,
+                "identity": r.version.identity,
+                "identity_changed": r.identity_changed,
+                "removed": r.removed,
+                "checksums": [{"file": n, "kept": a, "manifest": b, "equal": a == b} for n, a, b in r.checksums],
+            }
+        )
+    else:
+        for n, a, b in r.checksums:
+            printer.line(f"{n:<24} kept {a[:12]}  {r.source.stamp} {b[:12]}  {'equal' if a == b else 'DIFFERENT'}")
+        for n in r.removed:
+            printer.line(f"removed stale {store.root / n} (not part of {r.source.stamp})")
+        printer.line(
+            f"restored {r.source.stamp} as the kept map (new version {r.version.stamp}); start navigation again"
+        )
+        if r.identity_changed:
+            printer.warn(f"the kept map identity is now {r.version.identity}: check the keepout mask and home pose")
+    return 0 if all(a == b for _, a, b in r.checksums) else 1
+
+
+def _commit_remap(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+
+    store = _store(args)
+    r = store.commit_remap(args.dir)
+    if args.json:
+        printer.emit_json(
+            {
+                "kept": r.version.stamp,
+                "identity": r.version.identity,
+                "previous": r.previous.stamp if r.previous else None,
+                "stale": [str(p) for p in r.stale],
+            }
+        )
+    else:
+        printer.line(
+            f"the remap from {args.dir} is the kept map now: version {r.version.stamp}, identity "
+            f"{r.version.identity}" + (f"; the old one ({r.previous.stamp}) stays in history" if r.previous else "")
+        )
+    old = r.previous.identity if r.previous else "the old map"
+    for p in r.stale:
+        printer.warn(
+            f"{p} was made for {old}; it no longer fits the new map's frame (make a new keepout mask, set home again)"
+        )
+    if r.previous and not r.stale:
+        printer.warn(f"a keepout mask or home pose made for {old} no longer fits the new map's frame")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.store import export_store
+
+    r = export_store(_store(args), args.output)
+    if args.json:
+        printer.emit_json(
+            {"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size}
+        )
+    else:
+        printer.line(
+            f"{r.path}: {len(r.versions)} version(s) (kept {r.kept}), {len(r.extras)} other file(s), {_mb(r.size)}"
+        )
+    return 0
+
+
+def _import(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.store import import_bundle
+
+    r = import_bundle(_store(args), args.bundle, replace=args.replace)
+    if args.json:
+        printer.emit_json(
+            {
+                "kept": r.kept.stamp,
+                "identity": r.kept.identity,
+                "added": r.added,
+                "skipped": r.skipped,
+                "extras": r.extras,
+            }
+        )
+    else:
+        printer.line(
+            f"{args.bundle}: checksums ok; added {len(r.added)} version(s), {len(r.skipped)} already "
+            f"present; kept map {r.kept.stamp} ({r.kept.identity})"
+        )
+    return 0
+
+
+def _stamp(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import CheckFailed
+    from mapkeeper.store import IdentityMismatch
+
+    store = _store(args)
+    bad = 0
+    for f in args.files:
+        if args.check:
+            try:
+                ident = store.check_identity(f)
+                printer.line(f"{f}: made for the kept map {ident}")
+            except IdentityMismatch as exc:
+                printer.error(str(exc))
+                bad += 1
+        else:
+            printer.line(f"{f}: stamped as made for {store.stamp_identity(f)}")
+    if bad:
+        raise CheckFailed(f"{bad} file(s) were not made for the kept map")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register this group's commands (none yet)."""
+    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp`."""
+    group = sub.add_parser("maps", help="the map store: kept graph, history, restore, backup")
+    verbs = group.add_subparsers(dest="verb", metavar="VERB")
+
+    def verb(name: str, help_: str, handler: Any, *, json_: bool = True) -> argparse.ArgumentParser:
+        p: argparse.ArgumentParser = verbs.add_parser(name, help=help_, description=help_)
+        add_spec_option(p)
+        if json_:
+            add_json(p)
+        p.set_defaults(handler=handler)
+        return p
+
+    verb("list", "the history as a table: stamp, why, sizes, growth, identity, verified", _list)
+    verb("verify", "check every version against its manifest (exit 1 when anything is wrong)", _verify)
+    p = verb(
+        "install-first",
+        "make a first map the kept graph, once; never overwrites a kept graph",
+        _install_first,
+        json_=False,
+    )
+    p.add_argument("name", nargs="?", help="base name of the first map in the maps folder (default: maps.original)")
+    p = verb("restore", "make a version from history the kept map again (navigation must be stopped)", _restore)
+    p.add_argument("stamp", help="the version's stamp (see `maps list`)")
+    p = verb(
+        "commit-remap", "make a fresh mapping (graph pair + image) the kept map with a new identity", _commit_remap
+    )
+    p.add_argument("dir", type=Path, help="folder with one NAME.posegraph + NAME.data and NAME.yaml + image")
+    p = verb("export", "write a backup bundle (one tar with every version and its manifests)", _export)
+    p.add_argument("-o", "--output", type=Path, required=True, help="bundle file to write (FILE.tar)")
+    p = verb("import", "check a backup bundle completely, then restore it into the store", _import)
+    p.add_argument("bundle", type=Path, help="a bundle written by `maps export`")
+    p.add_argument(
+        "--replace",
+        action="store_true",
+        help="the store already keeps a map: make the bundle's kept version the kept one",
+    )
+    p = verb("stamp", "mark a keepout mask / home pose as made for the kept map (or --check it)", _stamp, json_=False)
+    p.add_argument("files", type=Path, nargs="+", help="keepout mask YAML, home pose JSON, ...")
+    p.add_argument("--check", action="store_true", help="only check; exit 1 when a file was made for another map")

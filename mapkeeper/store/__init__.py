@@ -58,6 +58,7 @@ home pose carries the identity it was made for in a ``<file>.mapid`` sidecar;
 
 from __future__ import annotations
 
+from mapkeeper.store.bundle import ExportResult, ImportResult, export_store, import_bundle
 from mapkeeper.store.core import (
     GuardRefused,
     IdentityMismatch,
@@ -69,13 +70,17 @@ from mapkeeper.store.core import (
 from mapkeeper.store.version import FileEntry, Problem, Version
 
 __all__ = [
+    "ExportResult",
     "FileEntry",
     "GuardRefused",
     "IdentityMismatch",
+    "ImportResult",
     "MapStore",
     "Problem",
     "RemapResult",
     "RestoreResult",
     "SaveTransaction",
     "Version",
+    "export_store",
+    "import_bundle",
 ]

@@ -734,6 +734,7 @@ class SaveTransaction:
                     note=self._note,
                 )
             except OSError as exc:
+                shutil.rmtree(self.folder, ignore_errors=True)
                 raise StoreError(
                     f"save failed, the kept map is untouched: {os_error_message(exc)}", path=store.root
                 ) from exc

@@ -1,0 +1,293 @@
+"""Backup bundles of a whole store: one tar with every version, its manifests and the maps folder's own files.
+
+Layout of a bundle (plain tar; hard-linked identical files are stored once)::
+
+    mapkeeper-bundle.json        format, kept stamp, identity, spec hash, extras' sha256 + size
+    history/<stamp>/manifest.json + files   every version of the store
+    extras/<name>                the other regular files of the maps folder: the original
+                                 (room_20260928.*), keepout mask, home/last pose, .mapid sidecars
+
+Import checks every checksum in the bundle (each version against its manifest,
+each extra against the bundle's list) before it changes anything in the store.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import secrets
+import shutil
+import tarfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+
+from mapkeeper.errors import StoreError
+from mapkeeper.fsutil import fsync_dir, replace_atomically
+from mapkeeper.store._fs import hash_file, os_error_message, replace_symlink, utc_now
+from mapkeeper.store.core import HISTORY, MapStore
+from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
+
+__all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]
+
+BUNDLE_FORMAT = "mapkeeper-store-bundle/1"
+BUNDLE_INDEX = "mapkeeper-bundle.json"
+EXTRAS = "extras"
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What went into a bundle."""
+
+    path: Path
+    kept: str | None
+    versions: list[str]
+    extras: list[str]
+    size: int
+
+
+@dataclass(frozen=True)
+class ImportResult:
+    """What an import added and which version is kept afterwards."""
+
+    kept: Version
+    added: list[str]
+    skipped: list[str]
+    extras: list[str]
+
+
+def _extras(store: MapStore) -> list[Path]:
+    managed = {*store.graph_names, *store.live_names}
+    return sorted(
+        p
+        for p in store.root.iterdir()
+        if p.is_file() and not p.is_symlink() and not p.name.startswith(".") and p.name not in managed
+    )
+
+
+def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportResult:
+    """Write every version plus the folder's own files into one tar at ``out`` (atomically)."""
+    out = Path(out)
+    with store.lock("mapkeeper export", wait_s=wait_s):
+        kept = store.kept_version()
+        versions = store.versions()
+        if not versions:
+            raise StoreError("the store holds no version yet: nothing to back up", path=store.root)
+        problems = [p for v in versions for p in store.verify_version(v)]
+        if problems:
+            raise StoreError(
+                "refusing to export a store that fails verification (run `mapkeeper maps verify`): "
+                + "; ".join(p.format() for p in problems[:5]),
+                path=store.root,
+            )
+        extras = _extras(store)
+        index = {
+            "format": BUNDLE_FORMAT,
+            "created": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "source": str(store.root),
+            "kept": kept.stamp if kept else None,
+            "identity": kept.identity if kept else None,
+            "spec_hash": store.spec_hash,
+            "versions": [v.stamp for v in versions],
+            "extras": {p.name: dict(zip(("sha256", "size"), hash_file(p), strict=True)) for p in extras},
+        }
+        tmp = out.with_name(f".{out.name}.{secrets.token_hex(3)}.tmp")
+        try:
+            with tarfile.open(tmp, "w", format=tarfile.PAX_FORMAT) as tar:
+                data = (json.dumps(index, indent=2, sort_keys=True) + "\n").encode("utf-8")
+                info = tarfile.TarInfo(BUNDLE_INDEX)
+                info.size = len(data)
+                info.mtime = int(utc_now().timestamp())
+                info.mode = 0o644
+                tar.addfile(info, io.BytesIO(data))
+                for v in versions:
+                    tar.add(v.path, arcname=f"{HISTORY}/{v.stamp}", recursive=True)
+                for p in extras:
+                    tar.add(p, arcname=f"{EXTRAS}/{p.name}")
+            with tmp.open("rb") as fh:
+                os.fsync(fh.fileno())
+            replace_atomically(tmp, out)
+        except OSError as exc:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+            raise StoreError(f"export failed: {os_error_message(exc)}", path=out) from exc
+    return ExportResult(
+        out, kept.stamp if kept else None, [v.stamp for v in versions], [p.name for p in extras], out.stat().st_size
+    )
+
+
+def _safe_member(m: tarfile.TarInfo, bundle: Path) -> PurePosixPath:
+    name = PurePosixPath(m.name)
+    if name.is_absolute() or ".." in name.parts or not name.parts:
+        raise StoreError(f"unsafe member {m.name!r} in the bundle", path=bundle)
+    top = name.parts[0]
+    if top not in (HISTORY, EXTRAS, BUNDLE_INDEX):
+        raise StoreError(f"unexpected member {m.name!r}: not a mapkeeper store bundle", path=bundle)
+    if not (m.isfile() or m.isdir() or m.islnk()):
+        raise StoreError(f"member {m.name!r} is neither a file, a folder nor a hard link", path=bundle)
+    return name
+
+
+def _unpack(bundle: Path, dest: Path) -> None:
+    """Extract by hand (regular files, folders, hard links inside the bundle only)."""
+    try:
+        with tarfile.open(bundle, "r:*") as tar:
+            for m in tar:
+                _unpack_member(tar, m, bundle, dest)
+    except (tarfile.TarError, EOFError) as exc:
+        raise StoreError(f"not a readable tar: {exc}", path=bundle) from None
+
+
+def _unpack_member(tar: tarfile.TarFile, m: tarfile.TarInfo, bundle: Path, dest: Path) -> None:
+    rel = _safe_member(m, bundle)
+    target = dest.joinpath(*rel.parts)
+    if m.isdir():
+        target.mkdir(parents=True, exist_ok=True)
+        return
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if m.islnk():
+        src = PurePosixPath(m.linkname)
+        if src.is_absolute() or ".." in src.parts:
+            raise StoreError(f"unsafe hard link {m.name!r} -> {m.linkname!r}", path=bundle)
+        target.hardlink_to(dest.joinpath(*src.parts))
+        return
+    fh = tar.extractfile(m)
+    if fh is None:
+        raise StoreError(f"member {m.name!r} has no data", path=bundle)
+    with fh, target.open("wb") as out:
+        shutil.copyfileobj(fh, out, 1 << 20)
+
+
+def import_bundle(
+    store: MapStore,
+    bundle: Path,
+    *,
+    replace: bool = False,
+    navigation_active: Callable[[], bool] | None = None,
+) -> ImportResult:
+    """Check a bundle completely, then add its versions and files to the store and keep its kept version."""
+    bundle = Path(bundle)
+    if not bundle.is_file():
+        raise StoreError("no such bundle", path=bundle)
+    store._refuse_if_navigating(navigation_active, "import a bundle")
+    with store._writing("mapkeeper import"):
+        work = store.meta / f"import-{secrets.token_hex(4)}"
+        work.mkdir()
+        try:
+            return _import(store, bundle, work, replace)
+        except OSError as exc:
+            raise StoreError(f"import failed: {os_error_message(exc)}", path=bundle) from exc
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportResult:
+    _unpack(bundle, work)
+    try:
+        index = json.loads((work / BUNDLE_INDEX).read_text(encoding="utf-8"))
+        if index.get("format") != BUNDLE_FORMAT:
+            raise ValueError(f"format {index.get('format')!r}, expected {BUNDLE_FORMAT!r}")
+        kept_stamp = str(index["kept"])
+        extras = {str(n): FileEntry(str(e["sha256"]), int(e["size"])) for n, e in dict(index["extras"]).items()}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StoreError(f"bundle index {BUNDLE_INDEX} missing or wrong: {exc}", path=bundle) from None
+
+    # Phase 1: check everything, touch nothing.
+    versions: list[Version] = []
+    problems: list[str] = []
+    hist = work / HISTORY
+    for d in sorted(hist.iterdir()) if hist.is_dir() else []:
+        try:
+            v = read_manifest(d)
+        except StoreError as exc:
+            problems.append(f"{HISTORY}/{d.name}: unreadable: {exc.message}")
+            continue
+        problems.extend(p.format() for p in verify_files(v, where=f"{HISTORY}/{d.name}"))
+        versions.append(v)
+    for name, entry in extras.items():
+        p = work / EXTRAS / name
+        if not p.is_file():
+            problems.append(f"{EXTRAS}/{name}: missing")
+        elif hash_file(p) != (entry.sha256, entry.size):
+            problems.append(f"{EXTRAS}/{name}: corrupt: checksum differs from the bundle index")
+    by_stamp = {v.stamp: v for v in versions}
+    if kept_stamp not in by_stamp:
+        problems.append(f"the bundle's kept version {kept_stamp} is not in it")
+    if problems:
+        raise StoreError("refusing the bundle, nothing was changed: " + "; ".join(problems[:8]), path=bundle)
+    current = store.kept_version()
+    if current is not None and not replace:
+        raise StoreError(
+            f"the store already keeps {current.stamp} ({current.identity}); pass --replace to make the "
+            f"bundle's {kept_stamp} the kept map (the current one stays in history)",
+            path=store.root,
+        )
+    added, skipped = [], []
+    for v in versions:
+        mine = store.history_dir / v.stamp
+        if mine.exists():
+            try:
+                same = read_manifest(mine).files == v.files
+            except StoreError:
+                same = False
+            if not same:
+                raise StoreError(
+                    f"history/{v.stamp} exists here with other content than in the bundle; nothing was changed",
+                    path=mine,
+                )
+            skipped.append(v.stamp)
+    conflicts = [
+        n for n, e in extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
+    ]
+    if conflicts and not replace:
+        raise StoreError(
+            f"{', '.join(conflicts)} differ(s) from the bundle's copy; pass --replace to overwrite "
+            "(the old files are kept in .mapkeeper/replaced/)",
+            path=store.root,
+        )
+
+    # Phase 2: apply. Versions first (content-addressed), then the kept pointer, then the folder's files.
+    for v in versions:
+        if v.stamp in skipped:
+            continue
+        d = hist / v.stamp
+        for name, entry in v.files.items():
+            f = d / name
+            obj = store.objects / entry.sha256
+            if obj.exists():
+                tmp = d / f".{name}.tmp"
+                tmp.hardlink_to(obj)
+                tmp.replace(f)
+            else:
+                f.chmod(0o444)
+                obj.hardlink_to(f)
+        (d / MANIFEST).chmod(0o444)
+        fsync_dir(d)
+        d.rename(store.history_dir / v.stamp)
+        added.append(v.stamp)
+    fsync_dir(store.objects)
+    fsync_dir(store.history_dir)
+    top = max(store.versions(), key=lambda x: x.seq)
+    source = read_manifest(store.history_dir / kept_stamp)
+    if current is None and top.stamp == kept_stamp:
+        replace_symlink(store.current, f"../{HISTORY}/{kept_stamp}")
+        kept = read_manifest(store.history_dir / kept_stamp, kept=True)
+        store._sync_links(kept)
+        store._rotate()
+    else:
+        files: dict[str, tuple[Path, FileEntry | None]] = {n: (source.path / n, e) for n, e in source.files.items()}
+        kept, _ = store._commit_version(
+            files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
+        )
+    stamp = utc_now().strftime("%Y%m%d_%H%M%S")
+    for name in extras:
+        dest = store.root / name
+        src = work / EXTRAS / name
+        if dest.is_file():
+            if name not in conflicts:
+                continue
+            store._keep_aside(dest, f"import_{stamp}")
+        replace_atomically(src, dest)
+    return ImportResult(kept, added, skipped, sorted(extras))
