@@ -3,10 +3,97 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
+
+from mapkeeper.commands._common import add_json
 
 __all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register this group's commands (none yet)."""
+    """Register `map info` and `map convert`."""
+    p = sub.add_parser("map", help="map files (YAML + image) exactly as Nav2 reads them")
+    verbs = p.add_subparsers(dest="verb", metavar="VERB")
+
+    info = verbs.add_parser("info", help="size, origin, free/occupied/unknown counts, warnings")
+    info.add_argument("map", type=Path, metavar="MAP.yaml")
+    add_json(info)
+    info.set_defaults(handler=_info)
+
+    conv = verbs.add_parser("convert", help="load a map as Nav2 does and save it as map_saver would")
+    conv.add_argument("map", type=Path, metavar="MAP.yaml")
+    conv.add_argument("-o", "--output", type=Path, required=True, metavar="BASE", help="output name without extension")
+    conv.add_argument("--format", choices=("pgm", "png"), default="pgm")
+    conv.add_argument("--mode", choices=("trinary", "scale", "raw"), default="trinary")
+    conv.add_argument(
+        "--free-thresh",
+        type=float,
+        default=0.196,
+        help="free_thresh written (default 0.196 keeps 205 unknown; map_saver writes 0.25)",
+    )
+    conv.add_argument("--occupied-thresh", type=float, default=0.65)
+    conv.add_argument(
+        "--origin-digits",
+        type=int,
+        default=None,
+        help="significant digits of YAML numbers (map_saver: 3; default: exact)",
+    )
+    conv.set_defaults(handler=_convert)
+
+
+def _info(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.maps import format_summary, load_map, map_stats, map_warnings
+
+    m = load_map(args.map)
+    stats = map_stats(m)
+    warnings = map_warnings(m)
+    if args.json:
+        doc = stats.to_json()
+        doc.update(
+            {
+                "yaml": str(m.yaml_path),
+                "image": str(m.image_path),
+                "image_kind": m.image_kind,
+                "negate": m.negate,
+                "occupied_thresh": m.occupied_thresh,
+                "free_thresh": m.free_thresh,
+                "unknown_keys": list(m.unknown_keys),
+                "summary": format_summary(stats),
+                "warnings": warnings,
+            }
+        )
+        printer.emit_json(doc)
+        return 0
+    printer.line(format_summary(stats))
+    printer.line(
+        f"image {m.image_path} ({m.image_kind}), mode {m.mode}, negate {int(m.negate)}, "
+        f"occupied_thresh {m.occupied_thresh:g}, free_thresh {m.free_thresh:g}"
+    )
+    if stats.pixel_top:
+        top = ", ".join(f"{v}: {n}" for v, n in stats.pixel_top)
+        printer.line(
+            f"pixels: {stats.pixel_values} grey levels, {stats.pixel_min}..{stats.pixel_max}; most common {top}"
+        )
+    for w in warnings:
+        printer.warn(w)
+    return 0
+
+
+def _convert(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.maps import load_map, save_map
+
+    m = load_map(args.map)
+    yaml_path, image_path = save_map(
+        m,
+        args.output,
+        image_format=args.format,
+        mode=args.mode,
+        free_thresh=args.free_thresh,
+        occupied_thresh=args.occupied_thresh,
+        origin_digits=args.origin_digits,
+    )
+    printer.line(f"wrote {yaml_path} and {image_path}")
+    return 0
