@@ -6,7 +6,6 @@ See :mod:`mapkeeper.store` for the on-disk design and why it is crash safe.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import json
 import os
 import re
@@ -124,6 +123,8 @@ class MapStore:
         self.quarantine_dir = self.history_dir / QUARANTINE
         self._lock = StoreLock(self.meta / "lock")
         self._txn: SaveTransaction | None = None
+        self.warnings: list[str] = []
+        """Non-fatal problems of the last operations (tidying after a commit point), for the caller to log."""
 
     @classmethod
     def from_spec(cls, loaded: LoadedSpec) -> MapStore:
@@ -457,8 +458,15 @@ class MapStore:
             raise
         fsync_dir(self.history_dir)
         replace_symlink(self.current, f"../{HISTORY}/{stamp}")  # the commit point
-        removed = self._sync_links(version)
-        self._rotate()
+        # From here on the version is kept; tidying that fails (a full disk) is redone by the next writer.
+        removed: list[str] = []
+        try:
+            removed = self._sync_links(version)
+            self._rotate()
+        except OSError as exc:
+            self.warnings.append(
+                f"kept {stamp}, but tidying up failed (the next save retries): {os_error_message(exc)}"
+            )
         return version, removed
 
     def _sync_links(self, version: Version) -> list[str]:
@@ -714,17 +722,17 @@ class SaveTransaction:
             if driven_m < 0 or turned_rad < 0:
                 raise StoreError(f"driven_m {driven_m} and turned_rad {turned_rad} must not be negative")
             try:
-                files = self._verified()
-                self._guard(files, driven_m, turned_rad)
-            except _Refusal as r:
-                where = store._quarantine_dir(self.folder, r.reason, r.detail)
-                raise GuardRefused(
-                    f"save refused ({r.reason}): {r.detail}; the kept map is untouched, the staged files are in "
-                    f"{where}",
-                    quarantine=where,
-                    reason=r.reason,
-                ) from None
-            try:
+                try:
+                    files = self._verified()
+                    self._guard(files, driven_m, turned_rad)
+                except _Refusal as r:
+                    where = store._quarantine_dir(self.folder, r.reason, r.detail)
+                    raise GuardRefused(
+                        f"save refused ({r.reason}): {r.detail}; the kept map is untouched, the staged files are "
+                        f"in {where}",
+                        quarantine=where,
+                        reason=r.reason,
+                    ) from None
                 version, _ = store._commit_version(
                     {n: (p, None) for n, p in files.items()},
                     why=self.why,
@@ -821,8 +829,9 @@ class SaveTransaction:
 
 def _load_map(yaml_path: Path) -> None:
     """Load the staged image exactly like Nav2 (mapkeeper.maps); MapFileError when it does not."""
-    maps = importlib.import_module("mapkeeper.maps")
-    maps.load_map(yaml_path)
+    from mapkeeper.maps import load_map
+
+    load_map(yaml_path)
 
 
 _IMAGE_LINE = re.compile(r"^(\s*image\s*:\s*)(.+?)\s*$", re.MULTILINE)

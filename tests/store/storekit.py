@@ -8,7 +8,6 @@ mapkeeper.maps during commit exactly as on a robot.
 from __future__ import annotations
 
 import hashlib
-import os
 import random
 from pathlib import Path
 
@@ -40,7 +39,9 @@ def graph_bytes(size: int, seed: int) -> bytes:
     return random.Random(seed).randbytes(size)
 
 
-def write_image(base: Path, *, fmt: str = "pgm", width: int = 24, height: int = 16, image_key: str | None = None) -> None:
+def write_image(
+    base: Path, *, fmt: str = "pgm", width: int = 24, height: int = 16, image_key: str | None = None
+) -> None:
     """A map image (free inside, walls around, some unknown) and its map_server YAML at ``base``."""
     rows = []
     for y in range(height):
@@ -108,5 +109,5 @@ def fake_systemctl(folder: Path, active: bool) -> Path:
     """A `systemctl` stand-in for $MAPKEEPER_SYSTEMCTL: `is-active` answers 0 (active) or 3 (inactive)."""
     exe = folder / "systemctl"
     exe.write_text(f"#!/bin/sh\nexit {0 if active else 3}\n", encoding="utf-8")
-    os.chmod(exe, 0o755)
+    exe.chmod(0o755)
     return exe

@@ -8,30 +8,39 @@ from __future__ import annotations
 
 import os
 import random
+import select
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 from mapkeeper.errors import StoreError
-from tests.helpers import REPO
+from tests.store import saver
 from tests.store.storekit import ORIGINAL, make_store, sha256, write_first_map
 
-KILLS = 200
-MIN_SAVES = 200
+KILLS = int(os.environ.get("CRASH_KILLS", "200"))
+MIN_SAVES = int(os.environ.get("CRASH_SAVES", "200"))
 
 
-def _spawn(root: Path, seed: int) -> subprocess.Popen[str]:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.Popen(
-        [sys.executable, "-m", "tests.store.saver", str(root), str(seed)],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+def _fork_saver(root: Path, seed: int) -> tuple[int, int]:
+    """Fork a child running the save loop; return its pid and the read end of its report pipe."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: save until killed; never return into pytest
+        try:
+            os.close(r)
+            saver.run(root, seed, w)
+        finally:
+            os._exit(70)
+    os.close(w)
+    return pid, r
+
+
+def _read_all(fd: int) -> str:
+    chunks = []
+    while chunk := os.read(fd, 65536):
+        chunks.append(chunk)
+    os.close(fd)
+    return b"".join(chunks).decode()
 
 
 def _check(root: Path, committed: dict[str, int]) -> int:
@@ -58,15 +67,18 @@ def test_sigkill_during_saves_never_loses_the_kept_pair(tmp_path: Path) -> None:
     committed: dict[str, int] = {}
     kills = 0
     while kills < KILLS or len(committed) < MIN_SAVES:
-        proc = _spawn(tmp_path, kills)
-        assert proc.stdout is not None
-        first = proc.stdout.readline()
-        assert first.strip() == "ready", f"saver did not start: {first!r} {proc.stderr.read() if proc.stderr else ''}"
-        time.sleep(rng.uniform(0.0, 0.05))
-        proc.send_signal(signal.SIGKILL)
-        out, err = proc.communicate(timeout=30)
-        assert proc.returncode == -signal.SIGKILL, err
-        for line in out.splitlines():
+        pid, fd = _fork_saver(tmp_path, kills)
+        ready, _, _ = select.select([fd], [], [], 30.0)
+        first = os.read(fd, 6) if ready else b""
+        if first != b"ready\n":
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise AssertionError(f"saver did not start within 30 s: {first!r}")
+        time.sleep(rng.uniform(0.0, 0.25))  # a save takes 10-80 ms here: kills land everywhere
+        os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+        assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL, f"saver ended early: {status}"
+        for line in _read_all(fd).splitlines():
             _, stamp, seq = line.split()
             committed[stamp] = int(seq)
         kills += 1
@@ -81,4 +93,5 @@ def test_sigkill_during_saves_never_loses_the_kept_pair(tmp_path: Path) -> None:
     assert not any(store.staging.iterdir())
     assert not [d for d in store.history_dir.iterdir() if d.name.startswith(".")]
     assert _check(tmp_path, committed) >= len(committed)
+    print(f"crash test: {kills} kills, {len(committed)} committed saves")
     assert len(committed) >= MIN_SAVES and kills >= KILLS

@@ -63,14 +63,14 @@ def test_graph_cut_short_by_a_full_disk_is_refused(small_fs: Path) -> None:
 def test_store_write_failing_with_enospc_leaves_kept_map(small_fs: Path) -> None:
     s = _store(small_fs)
     before, kept = _kept(s), s.kept_version()
-    with pytest.raises(StoreError, match="save failed, the kept map is untouched: no space left on the device"):
-        with s.begin_save("after a drive") as txn:
-            stage_save(txn, graph=1_400_000, data=200_000, seed=4)
-            st = os.statvfs(small_fs)
-            used = st.f_files - st.f_ffree
-            # no inode left: the store's own folder and manifest cannot be created
-            subprocess.run(["mount", "-o", f"remount,nr_inodes={used}", str(small_fs)], check=True)
-            txn.commit(driven_m=100.0, turned_rad=0.0)
+    refused = pytest.raises(StoreError, match="save failed, the kept map is untouched: no space left on the device")
+    with refused, s.begin_save("after a drive") as txn:
+        stage_save(txn, graph=1_400_000, data=200_000, seed=4)
+        st = os.statvfs(small_fs)
+        used = st.f_files - st.f_ffree
+        # no inode left: the store's own folder and manifest cannot be created
+        subprocess.run(["mount", "-o", f"remount,nr_inodes={used}", str(small_fs)], check=True)
+        txn.commit(driven_m=100.0, turned_rad=0.0)
     assert _kept(s) == before and s.kept_version() == kept
     assert s.verify() == []
     subprocess.run(["mount", "-o", "remount,nr_inodes=4000", str(small_fs)], check=True)

@@ -68,7 +68,7 @@ def test_save_makes_links_manifest_and_keeps_identity(store: MapStore) -> None:
     assert v.kept and v.previous == first.stamp and v.identity == first.identity and v.why == "after a drive"
     for name in ("room.posegraph", "room.data", "room_live.yaml", "room_live.pgm"):
         link = store.root / name
-        assert link.is_symlink() and os.readlink(link) == f".mapkeeper/current/{name}"
+        assert link.is_symlink() and str(link.readlink()) == f".mapkeeper/current/{name}"
     assert (store.root / "room.posegraph").read_bytes() == graph_bytes(42_000, 7)
     doc = json.loads((v.path / "manifest.json").read_text())
     assert doc["files"]["room.posegraph"] == {"sha256": sha256(store.root / "room.posegraph"), "size": 42_000}
@@ -130,11 +130,11 @@ def test_guard_serialize_wrote_nothing(store: MapStore) -> None:
 
 
 def test_guard_empty_and_half_pair(store: MapStore) -> None:
-    with pytest.raises(GuardRefused, match="room.posegraph is empty"), store.begin_save("periodic") as txn:
+    with pytest.raises(GuardRefused, match=r"room\.posegraph is empty"), store.begin_save("periodic") as txn:
         txn.graph_base.with_suffix(".posegraph").write_bytes(b"")
         txn.graph_base.with_suffix(".data").write_bytes(b"x" * 100)
         txn.commit(driven_m=0, turned_rad=0)
-    with pytest.raises(GuardRefused, match="room.data is missing"), store.begin_save("periodic") as txn:
+    with pytest.raises(GuardRefused, match=r"room\.data is missing"), store.begin_save("periodic") as txn:
         txn.graph_base.with_suffix(".posegraph").write_bytes(b"x" * 100)
         txn.commit(driven_m=0, turned_rad=0)
     _kept_consistent(store)
@@ -152,7 +152,12 @@ def test_guard_file_not_written_by_this_save(store: MapStore, tmp_path: Path) ->
 def test_guard_scratch_map_shrink(store: MapStore) -> None:
     err = _refused(store, r"shrank from 46000 to 11000 bytes", graph=5_000, seed=3)
     assert sorted(p.name for p in err.quarantine.iterdir()) == [  # type: ignore[union-attr]
-        "REASON.txt", "room.data", "room.posegraph", "room_live.pgm", "room_live.yaml"]
+        "REASON.txt",
+        "room.data",
+        "room.posegraph",
+        "room_live.pgm",
+        "room_live.yaml",
+    ]
 
 
 def test_guard_phantom_growth_and_driven_growth(tmp_path: Path) -> None:
@@ -173,7 +178,7 @@ def test_image_that_does_not_load_is_refused(store: MapStore) -> None:
         stage_save(txn, graph=40_000, seed=1)
         txn.image_base.with_suffix(".pgm").write_bytes(b"P5\n24 16\n255\n" + b"\x00" * 10)  # cut short
         txn.commit(driven_m=0, turned_rad=0)
-    with pytest.raises(GuardRefused, match="save_map wrote no room_live.yaml"), store.begin_save("periodic") as txn:
+    with pytest.raises(GuardRefused, match=r"save_map wrote no room_live\.yaml"), store.begin_save("periodic") as txn:
         stage_save(txn, graph=40_000, seed=1, image=False)
         txn.commit(driven_m=0, turned_rad=0)
 
@@ -274,7 +279,7 @@ def test_legacy_kept_files_are_adopted(tmp_path: Path) -> None:
 
     write_image(tmp_path / "room_live", fmt="png")
     s = make_store(tmp_path)
-    assert s.kept_version() is None and len(s.legacy_files()) == 3
+    assert s.kept_version() is None and len(s.legacy_files()) == 4
     v = save(s, graph=40_200, seed=12)
     adopted = s.version(v.previous or "")
     assert adopted.why == "adopted" and adopted.identity.startswith(f"{ORIGINAL}@")
