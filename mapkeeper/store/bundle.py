@@ -257,6 +257,8 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
             f = d / name
             obj = store.objects / entry.sha256
             if obj.exists():
+                if f.samefile(obj):  # already linked (tar stored it as a hard link to an earlier copy)
+                    continue
                 tmp = d / f".{name}.tmp"
                 tmp.hardlink_to(obj)
                 tmp.replace(f)

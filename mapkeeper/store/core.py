@@ -6,12 +6,14 @@ See :mod:`mapkeeper.store` for the on-disk design and why it is crash safe.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import re
 import secrets
 import shutil
 import subprocess
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +23,16 @@ from typing import TYPE_CHECKING, Literal
 from mapkeeper.errors import MapkeeperError, StoreError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.schema.models import GrowthGuard
-from mapkeeper.store._fs import StoreLock, free_bytes, hash_file, os_error_message, replace_symlink, utc_now
+from mapkeeper.store._fs import (
+    Digests,
+    StoreLock,
+    free_bytes,
+    hash_and_fsync,
+    hash_file,
+    os_error_message,
+    replace_symlink,
+    utc_now,
+)
 from mapkeeper.store.version import MANIFEST, FileEntry, Problem, Version, read_manifest, verify_files
 
 if TYPE_CHECKING:
@@ -123,6 +134,8 @@ class MapStore:
         self.quarantine_dir = self.history_dir / QUARANTINE
         self._lock = StoreLock(self.meta / "lock")
         self._txn: SaveTransaction | None = None
+        self._tidy: threading.Thread | None = None
+        self._manifests: dict[str, tuple[tuple[int, int, int], Version]] = {}
         self.warnings: list[str] = []
         """Non-fatal problems of the last operations (tidying after a commit point), for the caller to log."""
 
@@ -182,6 +195,7 @@ class MapStore:
     @contextlib.contextmanager
     def _writing(self, owner: str) -> Iterator[None]:
         with self.lock(owner):
+            self.tidy_wait()
             self.meta.mkdir(exist_ok=True)
             for d in (self.objects, self.staging, self.history_dir, self.quarantine_dir):
                 d.mkdir(parents=True, exist_ok=True)
@@ -202,10 +216,7 @@ class MapStore:
         stamp = self._current_stamp()
         if stamp is None:
             return None
-        try:
-            return read_manifest(self.history_dir / stamp, kept=True)
-        except StoreError:
-            return None
+        return next((v for v in self.versions() if v.stamp == stamp), None)
 
     def versions(self) -> list[Version]:
         """Every complete version in history (the kept one included, marked ``kept``), newest first."""
@@ -214,10 +225,21 @@ class MapStore:
         if not self.history_dir.is_dir():
             return found
         for d in self.history_dir.iterdir():
-            if d.name.startswith(".") or d.name == QUARANTINE or not d.is_dir():
+            if d.name.startswith(".") or d.name == QUARANTINE:
                 continue
-            with contextlib.suppress(StoreError):
-                found.append(read_manifest(d, kept=d.name == kept))
+            try:
+                st = (d / MANIFEST).stat()
+                ino = (st.st_ino, st.st_mtime_ns, st.st_size)
+            except OSError:
+                continue  # not a folder, or no manifest: not a complete version
+            cached = self._manifests.get(d.name)
+            if cached is None or cached[0] != ino:  # manifests are immutable: one read per version
+                with contextlib.suppress(StoreError):
+                    cached = (ino, read_manifest(d))
+                    self._manifests[d.name] = cached
+            if cached is not None and cached[0] == ino:
+                v = cached[1]
+                found.append(dataclasses.replace(v, kept=True) if d.name == kept else v)
         return sorted(found, key=lambda v: (v.seq, v.stamp), reverse=True)
 
     def version(self, stamp: str) -> Version:
@@ -241,6 +263,7 @@ class MapStore:
         """Check every version against its manifest and the kept paths against the kept version."""
         from mapkeeper.store._fs import HashCache
 
+        self.tidy_wait()
         cache = HashCache()
         problems: list[Problem] = []
         if not self.history_dir.is_dir():
@@ -379,8 +402,7 @@ class MapStore:
         try:
             with self._writing("mapkeeper save"):
                 folder = self.staging / f"{utc_now().strftime('%Y%m%d_%H%M%S')}_{secrets.token_hex(4)}"
-                folder.mkdir()
-                fsync_dir(self.staging)
+                folder.mkdir()  # no fsync: a staging folder lost to a power cut is just a lost save
                 txn = SaveTransaction(self, why, folder, owns_lock=owns, identity=identity, note=note)
         except BaseException:
             if owns:
@@ -410,6 +432,7 @@ class MapStore:
         turned_rad: float = 0.0,
         restored_from: str | None = None,
         note: str = "",
+        prehashed: Digests | None = None,
     ) -> tuple[Version, list[str]]:
         """Store ``files`` as a new immutable version and make it the kept one (the one commit point)."""
         previous = self.kept_version()
@@ -418,9 +441,14 @@ class MapStore:
         tmp.mkdir()
         try:
             entries: dict[str, FileEntry] = {}
+            fresh = [n for n, (_, known) in files.items() if known is None]
+            pre = prehashed.result() if prehashed else {}
+            rest = [files[n][0] for n in fresh if files[n][0] not in pre]
+            by_path = {**pre, **dict(zip(rest, hash_and_fsync(rest), strict=True))}
+            digests = {n: by_path[files[n][0]] for n in fresh}
             for name, (src, known) in files.items():
                 if known is None:
-                    digest, size = hash_file(src, fsync=True)
+                    digest, size = digests[name]
                     obj = self.objects / digest
                     if not obj.exists():
                         src.chmod(0o444)  # nothing may write a stored version in place (serialize_map would)
@@ -430,7 +458,8 @@ class MapStore:
                 else:
                     entries[name] = known
                     os.link(src, tmp / name)
-            fsync_dir(self.objects)
+            # objects/ itself is not fsynced: the version folder's own links keep the data; a lost object
+            # name only costs one missed dedupe.
             graph = entries.get(self.graph_names[0])
             ident = identity or (previous.identity if previous else None)
             if ident is None:
@@ -472,6 +501,7 @@ class MapStore:
     def _sync_links(self, version: Version) -> list[str]:
         """Make the kept/live names links into ``current`` for the files ``version`` has; drop the others."""
         removed: list[str] = []
+        changed = False
         for name in (*self.graph_names, *self.live_names):
             link = self.root / name
             if name in version.files:
@@ -486,7 +516,9 @@ class MapStore:
                     self._keep_aside(link, version.stamp)
                 link.unlink()
                 removed.append(name)
-        fsync_dir(self.root)
+                changed = True
+        if changed:
+            fsync_dir(self.root)
         return removed
 
     def _keep_aside(self, path: Path, stamp: str) -> None:
@@ -499,22 +531,43 @@ class MapStore:
         os.link(path, target)
 
     def _rotate(self) -> None:
-        """Keep the kept version plus the newest ``history`` others; same for quarantine; drop orphan objects."""
-        versions = self.versions()
-        others = [v for v in versions if not v.kept]
-        for v in others[self.history :]:
-            self._delete_dir(v.path)
-        if self.quarantine_dir.is_dir():
-            q = sorted((d for d in self.quarantine_dir.iterdir() if d.is_dir()), key=lambda d: d.name)
-            for d in q[: max(0, len(q) - self.history)]:
-                self._delete_dir(d)
-        self._gc_objects()
+        """Keep the kept version plus the newest ``history`` others; same for quarantine; drop orphan objects.
 
-    def _delete_dir(self, d: Path) -> None:
+        The doomed folders are renamed to ``.del-*`` here (instant and atomic); freeing their blocks
+        (a 13.5 MB unlink costs milliseconds) runs in a background thread, off the save's critical
+        path. That is safe without the lock: an object is only unlinked at link count 1, and a
+        writer that links it meanwhile keeps the inode alive through its own link.
+        """
+        doomed: list[Path] = []
+        others = [v for v in self.versions() if not v.kept]
+        for v in others[self.history :]:
+            doomed.append(self._doom(v.path))
+        if self.quarantine_dir.is_dir():
+            q = sorted((d for d in self.quarantine_dir.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime_ns)
+            for d in q[: max(0, len(q) - self.history)]:
+                doomed.append(self._doom(d))
+        self.tidy_wait()
+        self._tidy = threading.Thread(target=self._free, args=(doomed,), name="mapkeeper-tidy")
+        self._tidy.start()
+
+    def tidy_wait(self) -> None:
+        """Wait until the background freeing of rotated-out versions is done (tests, benchmarks, exit)."""
+        if self._tidy is not None:
+            self._tidy.join()
+            self._tidy = None
+
+    def _free(self, doomed: list[Path]) -> None:
+        for d in doomed:
+            shutil.rmtree(d, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            self._gc_objects()
+
+    @staticmethod
+    def _doom(d: Path) -> Path:
         # Rename first, so a crash mid-delete never leaves a half version that verify would call missing.
         gone = d.parent / f".del-{d.name}-{secrets.token_hex(3)}"
         d.rename(gone)
-        shutil.rmtree(gone, ignore_errors=True)
+        return gone
 
     def _gc_objects(self) -> None:
         if not self.objects.is_dir():
@@ -721,11 +774,18 @@ class SaveTransaction:
         try:
             if driven_m < 0 or turned_rad < 0:
                 raise StoreError(f"driven_m {driven_m} and turned_rad {turned_rad} must not be negative")
+            # Hash + flush what was staged in the background while the image is checked.
+            staged = [self.folder / n for n in (*store.graph_names, *store.live_names)]
+            staged = [p for p in staged if p.is_file() and not p.is_symlink()]
+            prehashed = Digests(staged) if staged else None
             try:
                 try:
                     files = self._verified()
                     self._guard(files, driven_m, turned_rad)
                 except _Refusal as r:
+                    with contextlib.suppress(OSError):
+                        if prehashed:
+                            prehashed.result()
                     where = store._quarantine_dir(self.folder, r.reason, r.detail)
                     raise GuardRefused(
                         f"save refused ({r.reason}): {r.detail}; the kept map is untouched, the staged files are "
@@ -740,6 +800,7 @@ class SaveTransaction:
                     driven_m=driven_m,
                     turned_rad=turned_rad,
                     note=self._note,
+                    prehashed=prehashed,
                 )
             except OSError as exc:
                 shutil.rmtree(self.folder, ignore_errors=True)
@@ -845,7 +906,7 @@ def _normalize_image_key(yaml_path: Path, folder: Path) -> Path:
 
     text = yaml_path.read_text(encoding="utf-8")
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
         raise MapFileError(f"not valid YAML: {exc}", path=yaml_path) from None
     image = doc.get("image") if isinstance(doc, dict) else None

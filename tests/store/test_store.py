@@ -94,6 +94,7 @@ def test_png_live_format_is_written_beside_pgm(tmp_path: Path) -> None:
 def test_unchanged_saves_share_storage(store: MapStore) -> None:
     for _ in range(10):
         save(store, graph=40_000 + 1, seed=11)
+    store.tidy_wait()
     objects = list(store.objects.iterdir())
     # first map graph + data, the repeated save's graph + data, the image files of each (identical): 6 objects
     assert len({o.stat().st_ino for o in objects}) == len(objects) == 6
@@ -106,6 +107,7 @@ def test_history_keeps_newest_n(tmp_path: Path) -> None:
     s = make_store(tmp_path, history=3)
     s.install_first(ORIGINAL)
     made = [save(s, graph=40_000 + i, seed=i).stamp for i in range(6)]
+    s.tidy_wait()
     assert [v.stamp for v in s.versions()] == made[::-1][:4]  # kept + 3 older
     assert len(list(s.objects.iterdir())) == 4 * 2 + 2  # 4 graph pairs, one shared image pair
     assert s.verify() == []
