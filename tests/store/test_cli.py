@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from mapkeeper.store import Version
 from tests.helpers import run_cli
 from tests.store.storekit import (
     ORIGINAL,
@@ -60,13 +61,19 @@ def test_install_first_missing_first_map(tmp_path: Path) -> None:
     assert "Traceback" not in r.err
 
 
-def test_verify_finds_a_flipped_byte_and_restore_refuses(robot: tuple[Path, Path, dict[str, str]]) -> None:
-    maps, spec, env = robot
+def _first_then_a_save(maps: Path, *, graph: int, seed: int) -> Version:
+    """Install the first map, save once after it; return the first version."""
     s = make_store(maps, live_formats=("pgm", "png"))
     s.install_first(ORIGINAL)
     first = s.kept_version()
     assert first is not None
-    save(s, graph=41_000, seed=2)
+    save(s, graph=graph, seed=seed)
+    return first
+
+
+def test_verify_finds_a_flipped_byte_and_restore_refuses(robot: tuple[Path, Path, dict[str, str]]) -> None:
+    maps, spec, env = robot
+    first = _first_then_a_save(maps, graph=41_000, seed=2)
     victim = first.path / "room.data"
     victim.chmod(0o644)
     raw = bytearray(victim.read_bytes())
@@ -84,11 +91,7 @@ def test_verify_finds_a_flipped_byte_and_restore_refuses(robot: tuple[Path, Path
 
 def test_restore_prints_checksums_and_refuses_while_navigating(robot: tuple[Path, Path, dict[str, str]]) -> None:
     maps, spec, env = robot
-    s = make_store(maps, live_formats=("pgm", "png"))
-    s.install_first(ORIGINAL)
-    first = s.kept_version()
-    assert first is not None
-    save(s, graph=45_000, seed=3)
+    first = _first_then_a_save(maps, graph=45_000, seed=3)
     on = maps.parent / "on"
     on.mkdir()
     active = {"MAPKEEPER_SYSTEMCTL": str(fake_systemctl(on, active=True))}
