@@ -803,6 +803,9 @@ class SaveTransaction:
                     prehashed=prehashed,
                 )
             except OSError as exc:
+                if prehashed:
+                    with contextlib.suppress(OSError):
+                        prehashed.result()
                 shutil.rmtree(self.folder, ignore_errors=True)
                 raise StoreError(
                     f"save failed, the kept map is untouched: {os_error_message(exc)}", path=store.root

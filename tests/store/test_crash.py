@@ -62,7 +62,9 @@ def _check(root: Path, committed: dict[str, int]) -> int:
 
 def test_sigkill_during_saves_never_loses_the_kept_pair(tmp_path: Path) -> None:
     write_first_map(tmp_path, graph=20_000)
-    assert make_store(tmp_path).install_first(ORIGINAL)
+    installer = make_store(tmp_path)
+    assert installer.install_first(ORIGINAL)
+    installer.tidy_wait()  # no thread of ours may be alive when the test forks
     rng = random.Random(20261006)
     committed: dict[str, int] = {}
     kills = 0
