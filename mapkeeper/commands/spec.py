@@ -4,16 +4,29 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mapkeeper.schema import LoadedSpec
 
 __all__ = ["register"]
 
 
-def _validate(args: argparse.Namespace) -> int:
+def _load(path: Path, *, quiet: bool = False) -> LoadedSpec:
     from mapkeeper import printer
     from mapkeeper.schema import load_spec
 
-    loaded = load_spec(args.spec)
+    loaded = load_spec(path)
+    if not quiet:
+        for w in loaded.warnings:
+            printer.warn(w.format(loaded.path))
+    return loaded
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+
+    loaded = _load(args.spec, quiet=args.json)
     if args.json:
         printer.emit_json(
             {
@@ -24,15 +37,166 @@ def _validate(args: argparse.Namespace) -> int:
             }
         )
     else:
-        for w in loaded.warnings:
-            printer.warn(w.format(loaded.path))
         printer.line(f"{loaded.path}: robot {loaded.spec.robot.name} is valid (spec {loaded.short_hash})")
     return 0
 
 
+def _render(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.render import render, write_tree
+
+    loaded = _load(args.spec, quiet=args.json)
+    files = render(loaded)  # everything is rendered before anything is written
+    write_tree(files, args.out)
+    if args.json:
+        import hashlib
+
+        printer.emit_json(
+            {
+                "spec": str(loaded.path),
+                "sha256": loaded.sha256,
+                "out": str(args.out),
+                "files": {p: hashlib.sha256(t.encode()).hexdigest() for p, t in files.items()},
+                "warnings": [w.format(loaded.path) for w in loaded.warnings],
+            }
+        )
+    else:
+        for rel in files:
+            printer.line(str(Path(args.out) / rel))
+        printer.line(f"rendered {len(files)} files for robot {loaded.spec.robot.name} (spec {loaded.short_hash})")
+    return 0
+
+
+def _diff(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import UsageError
+    from mapkeeper.render import diff_tree, render
+
+    if not Path(args.dir).is_dir():
+        raise UsageError(f"{args.dir}: not a directory (give the folder `mapkeeper render --out` wrote)")
+    loaded = _load(args.spec, quiet=args.json)
+    drift = diff_tree(render(loaded), Path(args.dir))
+    if args.json:
+        printer.emit_json(drift.to_json())
+    else:
+        for entry in drift.changed:
+            printer.line(entry.diff.rstrip("\n"))
+        for rel in drift.missing:
+            printer.line(f"missing: {rel} (render would add it)")
+        for rel in drift.added:
+            printer.line(f"added: {rel} (in {args.dir}/MANIFEST.json but no longer rendered)")
+        for entry in drift.changed:
+            note = " (hand-edited: differs from its MANIFEST.json entry)" if entry.hand_edited else ""
+            printer.line(f"changed: {entry.path}{note}")
+        if drift.clean:
+            printer.line(f"{args.dir}: up to date with {loaded.path} (spec {loaded.short_hash})")
+    return 0 if drift.clean else 1
+
+
+def _import(args: argparse.Namespace) -> int:
+    import yaml
+
+    from mapkeeper import printer
+    from mapkeeper.schema.slam_import import import_slam_yaml
+
+    result = import_slam_yaml(args.slam_yaml, version=args.version)
+    if args.json:
+        printer.emit_json(result.to_json())
+        return 0
+    for item in result.unknown:
+        where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
+        printer.warn(f"{where}: {item['name']}: unknown key, not imported: {item['message']}")
+    for item in result.invalid:
+        where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
+        printer.warn(f"{where}: {item['name']}: not imported: {item['message']}")
+    for item in result.missing:
+        printer.warn(f"{args.slam_yaml}: {item['name']}: {item['message']}")
+    lines = [f"# imported from {args.slam_yaml} against the stock slam_toolbox {result.version} set"]
+    for name, info in result.derived.items():
+        lines.append(
+            f"# {name} is derived from {info['from']}: set {info['from']} to {info['value']!r} "
+            "(the override may then give only its reason)"
+        )
+    text = yaml.safe_dump(result.spec_section(), sort_keys=False, default_flow_style=None, allow_unicode=True)
+    printer.line("\n".join(lines))
+    printer.line(text.rstrip("\n"))
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import CheckFailed
+    from mapkeeper.fsutil import atomic_write_text
+    from mapkeeper.schema.jsonschema import SCHEMA_PATH, schema_text
+
+    target = Path(args.out) if args.out else SCHEMA_PATH
+    text = schema_text()
+    if args.check:
+        current = target.read_text(encoding="utf-8") if target.exists() else ""
+        if current != text:
+            raise CheckFailed(f"{target} is stale: run `mapkeeper schema`")
+        printer.line(f"{target}: up to date")
+        return 0
+    atomic_write_text(target, text)
+    printer.line(f"wrote {target}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register validate (render, diff, import and schema follow with the generator)."""
-    p = sub.add_parser("validate", help="check a robot spec; exit 0 valid, 2 invalid (nothing is written)")
+    """Register validate, render, diff, import and schema."""
+    p = sub.add_parser(
+        "validate",
+        help="check a robot spec; exit 0 valid, 2 invalid (nothing is written)",
+        description="Load and check a robot spec: every error names the file, line and field; warnings "
+        "(rules the spec breaks on purpose) go to stderr. Exit 0 valid, 2 invalid.",
+    )
     p.add_argument("spec", type=Path, help="robot spec YAML (e.g. specs/rosorin.yaml)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.set_defaults(handler=_validate)
+
+    p = sub.add_parser(
+        "render",
+        help="render the robot's files (slam.yaml, launch, keepout, units, scripts) into a folder",
+        description="Validate SPEC and write every generated file under --out, each atomically, with a "
+        "MANIFEST.json of their sha256. Nothing is written when the spec is invalid. Output is "
+        "byte-identical for the same spec.",
+    )
+    p.add_argument("spec", type=Path, help="robot spec YAML")
+    p.add_argument("--out", type=Path, required=True, help="output folder (created when missing)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout (path -> sha256)")
+    p.set_defaults(handler=_render)
+
+    p = sub.add_parser(
+        "diff",
+        help="compare a folder of deployed files with what SPEC renders; exit 1 on drift",
+        description="Render SPEC in memory and compare it with DIR (e.g. files fetched from a robot): "
+        "changed files with a unified diff (hand edits are flagged against DIR's MANIFEST.json), files "
+        "render would add (missing), files no longer rendered (added). Exit 0 up to date, 1 drift, 2 bad input.",
+    )
+    p.add_argument("spec", type=Path, help="robot spec YAML")
+    p.add_argument("dir", type=Path, help="folder with rendered files (layout of `mapkeeper render --out`)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.set_defaults(handler=_diff)
+
+    p = sub.add_parser(
+        "import",
+        help="turn an existing slam.yaml into spec overrides against the stock parameter set",
+        description="Read a robot's slam.yaml and print the spec's slam section: every parameter that "
+        "differs from the stock mapper_params_online_async.yaml becomes an override (reason from the "
+        "line's comment). Unknown keys, wrongly typed values and stock parameters the file lacks are "
+        "reported on stderr (or in --json).",
+    )
+    p.add_argument("slam_yaml", type=Path, help="the robot's slam.yaml")
+    p.add_argument("--version", default="2.6.10", choices=["2.6.10"], help="slam_toolbox release (default 2.6.10)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.set_defaults(handler=_import)
+
+    p = sub.add_parser(
+        "schema",
+        help="write the spec's JSON Schema (mapkeeper/schema/robot.schema.json)",
+        description="Write the JSON Schema of the robot spec, generated from the models, for editors "
+        "(yaml-language-server) and CI elsewhere. --check exits 1 when the file is stale.",
+    )
+    p.add_argument("--out", type=Path, default=None, help="write here instead of the package's robot.schema.json")
+    p.add_argument("--check", action="store_true", help="do not write; exit 1 when the file differs")
+    p.set_defaults(handler=_schema)

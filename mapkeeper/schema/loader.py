@@ -16,7 +16,7 @@ import yaml
 from pydantic import ValidationError
 
 from mapkeeper.errors import SpecError
-from mapkeeper.schema.models import RobotSpec
+from mapkeeper.schema.models import RobotSpec, RuleErrors
 
 __all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
 
@@ -119,6 +119,21 @@ def _clean_loc(loc: tuple[Any, ...]) -> Loc:
     return tuple(out)
 
 
+def _expand(exc: ValidationError) -> list[tuple[Loc, str, str]]:
+    """(location, message, type) per problem; a RuleErrors is split into its own located items."""
+    out: list[tuple[Loc, str, str]] = []
+    for err in exc.errors(include_url=False):
+        cause = (err.get("ctx") or {}).get("error")
+        base = _clean_loc(tuple(err["loc"]))
+        if isinstance(cause, RuleErrors):
+            for dotted, message in cause.items:
+                parts = tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
+                out.append(((*base, *parts), message, "rule"))
+            continue
+        out.append((base, str(err["msg"]).removeprefix("Value error, "), str(err["type"])))
+    return out
+
+
 def parse_spec(text: str, path: Path) -> LoadedSpec:
     """Parse and validate spec ``text`` read from ``path``; raise SpecError listing every problem."""
     data, lines = _compose(text, path)
@@ -129,12 +144,9 @@ def parse_spec(text: str, path: Path) -> LoadedSpec:
         problems: list[str] = []
         first_line: int | None = None
         seen: set[str] = set()
-        for err in exc.errors(include_url=False):
-            loc = _clean_loc(tuple(err["loc"]))
+        for loc, raw_msg, err_type in _expand(exc):
             line = _line_for(lines, loc)
-            msg = str(err["msg"]).removeprefix("Value error, ")
-            if err["type"] == "extra_forbidden":
-                msg = "unknown key (not part of the spec; check the spelling)"
+            msg = "unknown key (not part of the spec; check the spelling)" if err_type == "extra_forbidden" else raw_msg
             item = Located(_dotted(loc), msg, line).format(path)
             if item in seen:
                 continue

@@ -38,6 +38,7 @@ __all__ = [
     "ParamValue",
     "RobotInfo",
     "RobotSpec",
+    "RuleErrors",
     "SaveAfterDrive",
     "Services",
     "Slam",
@@ -55,6 +56,14 @@ def add_warning(info: ValidationInfo, field: str, message: str) -> None:
     ctx = info.context
     if isinstance(ctx, dict) and isinstance(ctx.get("warnings"), list):
         ctx["warnings"].append((field, message))
+
+
+class RuleErrors(ValueError):
+    """Errors found by a cross-section rule, each with its own dotted field (the loader gives each its line)."""
+
+    def __init__(self, items: list[tuple[str, str]]) -> None:
+        self.items = items
+        super().__init__("; ".join(f"{f}: {m}" for f, m in items))
 
 
 class _Model(BaseModel):
@@ -121,6 +130,16 @@ class SlamOverride(_Model):
         None, description="new value; omit for a derived parameter to keep the derived value and add a reason"
     )
     reason: str = Field(min_length=1, pattern=r"^[^\n#]*$", description="why (written as `# <robot>: <reason>`)")
+
+    @field_validator("value", mode="before")
+    @classmethod
+    def _check_list_items(cls, v: Any) -> Any:
+        # pydantic's lax list[float] would turn [true, 0, 0] into [1.0, 0.0, 0.0]; ROS would not.
+        if isinstance(v, list) and any(isinstance(x, bool | list | dict) or x is None for x in v):
+            raise ValueError(f"{v!r}: a parameter list holds numbers or strings only")
+        if isinstance(v, dict):
+            raise ValueError("a slam_toolbox parameter value is a scalar or a list, not a mapping")
+        return v
 
 
 class Slam(_Model):
@@ -347,3 +366,15 @@ class RobotSpec(_Model):
         if not isinstance(data, dict):
             raise ValueError("a robot spec is a YAML mapping with robot, lidar, frames, slam, maps, ... sections")
         return data
+
+    @model_validator(mode="after")
+    def _check_slam(self, info: ValidationInfo) -> RobotSpec:
+        from mapkeeper.schema.slam import resolve_slam
+
+        resolved = resolve_slam(self)
+        for f in resolved.findings:
+            if f.warning:
+                add_warning(info, f.field, f.message)
+        if resolved.errors:
+            raise RuleErrors([(f.field, f.message) for f in resolved.errors])
+        return self
