@@ -271,8 +271,15 @@ def context(loaded: LoadedSpec, resolved: ResolvedSlam | None = None) -> dict[st
             "spec": spec_on_robot,
         },
         "supervise": supervise,
+        "watchdog": _time_span(services.watchdog_s),
         "ros_backend": services.supervisor_backend == "ros2",
     }
+
+
+def _time_span(seconds: float) -> str:
+    """A systemd time span: whole seconds as ``30``, anything finer in milliseconds (``12500ms``)."""
+    ms = round(seconds * 1000)
+    return str(ms // 1000) if ms % 1000 == 0 else f"{ms}ms"
 
 
 # ---------------------------------------------------------------------------------------------- render
