@@ -111,6 +111,7 @@ _ROS2 = r"""#!/bin/bash
 echo "ros2 $*" >>"$STUB_LOG"
 if [ "$1" = launch ]; then
   trap 'echo "launch stopped" >>"$STUB_LOG"; exit 0' TERM
+  echo "launch started" >>"$STUB_LOG"
   while :; do sleep 0.05; done
 fi
 if [ "$1 $2" = "service call" ]; then
@@ -127,6 +128,10 @@ if [ "$1 $2" = "service call" ]; then
   esac
 fi
 """
+
+
+# Like a real explorer, the stand-in waits for navigation (here: the launch stand-in) to be up.
+_WAIT_FOR_LAUNCH = 'for _ in $(seq 200); do grep -q "launch started" "$STUB_LOG" 2>/dev/null && break; sleep 0.05; done'
 
 
 @pytest.fixture
@@ -153,7 +158,7 @@ def explore_env(tmp_path: Path) -> dict[str, str]:
         "WS_SETUP": str(setup),
         "MAPKEEPER": str(bin_dir / "mapkeeper"),
         "EXPLORE_LOG": str(tmp_path / "explore_nav.log"),
-        "EXPLORE_CMD": "true",
+        "EXPLORE_CMD": _WAIT_FOR_LAUNCH,
     }
 
 
@@ -181,7 +186,7 @@ def test_explore_run_remap_writes_the_kept_pose_graph(robot: Path, tmp_path: Pat
 
 
 def test_explore_run_keeps_nothing_from_a_run_cut_short(robot: Path, explore_env: dict[str, str]) -> None:
-    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "EXPLORE_CMD": "exit 3"})
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "EXPLORE_CMD": _WAIT_FOR_LAUNCH + "; exit 3"})
     assert r.returncode == 3
     assert "it is not kept" in r.stderr
     calls = _calls(explore_env)
@@ -200,7 +205,7 @@ def test_explore_run_on_an_existing_map_does_not_remap(
     robot: Path, tmp_path: Path, explore_env: dict[str, str]
 ) -> None:
     (tmp_path / "maps" / "room_live.yaml").write_text("image: room_live.pgm\n")
-    r = _run(robot / "scripts/explore_run.sh", explore_env)
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "EXPLORE_CMD": "true"})
     assert r.returncode == 0, r.stderr
     assert not [c for c in _calls(explore_env) if c.startswith("ros2")]
 
