@@ -1,0 +1,3 @@
+description: the mapping node is the spec's
+outcome: change
+patch: {slam: {mapping_node: sync_slam_toolbox_node}}

@@ -1,0 +1,3 @@
+description: keepout settings do not touch the scripts
+outcome: noop
+patch: {keepout: {connectivity: 8}}
