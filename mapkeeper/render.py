@@ -16,14 +16,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-
-import yaml
 
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
@@ -133,11 +132,14 @@ def yaml_value(value: Any) -> str:
     raise TypeError(f"no YAML form for {type(value).__name__}")
 
 
+# A plain scalar that starts with a letter, '_' or '/' cannot be read as a number or a date; of YAML 1.1's
+# other implicit types only these words remain (ROS's parser, libyaml-based, reads them as bools/null too).
 _PLAIN = re.compile(r"^[A-Za-z_/][A-Za-z0-9_/.:~-]*$")
+_RESERVED = frozenset({"y", "n", "yes", "no", "on", "off", "true", "false", "null"})
 
 
 def _yaml_str(value: str) -> str:
-    if _PLAIN.match(value) and ": " not in value and yaml.safe_load(value) == value:
+    if _PLAIN.match(value) and not value.endswith(":") and value.lower() not in _RESERVED:
         return value
     return "'" + value.replace("'", "''") + "'"
 
@@ -181,12 +183,34 @@ _FILTERS: dict[str, Callable[..., Any]] = {
 }
 
 
+def _bytecode_cache() -> jinja2.BytecodeCache | None:
+    """Compiled templates cached per user, like .pyc files (keyed by each template's source hash).
+
+    Compiling the dozen templates is most of a cold `mapkeeper render`; where no cache folder can be
+    made (read-only home, sandbox) templates are simply compiled each time.
+    """
+    import jinja2
+
+    if os.environ.get("MAPKEEPER_NO_TEMPLATE_CACHE"):
+        return None
+    base = os.environ.get("MAPKEEPER_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME") or "~/.cache"
+    folder = Path(base).expanduser() / "mapkeeper" / f"templates-{__version__}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    except OSError:
+        return None
+    if not os.access(folder, os.W_OK):
+        return None
+    return jinja2.FileSystemBytecodeCache(str(folder))
+
+
 def environment() -> jinja2.Environment:
     """The one Jinja environment: StrictUndefined, trailing newlines kept, filters registered here."""
     import jinja2
 
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(TEMPLATES)),
+        bytecode_cache=_bytecode_cache(),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
         trim_blocks=True,

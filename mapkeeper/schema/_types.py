@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from typing import Annotated
 
-from pydantic import AfterValidator, Field, StringConstraints
+from pydantic import AfterValidator, Field
 
 __all__ = [
     "AbsPath",
@@ -78,7 +78,7 @@ TopicName = Annotated[str, AfterValidator(_topic)]
 FrameId = Annotated[str, AfterValidator(_frame)]
 """A tf2 frame id (no leading slash)."""
 
-AbsPath = Annotated[str, StringConstraints(min_length=2), AfterValidator(_abs_path)]
+AbsPath = Annotated[str, Field(min_length=2), AfterValidator(_abs_path)]
 """An absolute path on the robot, safe to put in units and scripts unquoted."""
 
 Meters = Annotated[float, Field(allow_inf_nan=False)]

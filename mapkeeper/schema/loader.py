@@ -7,7 +7,6 @@ This is the one boundary where pydantic's ValidationError becomes a
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,15 @@ from mapkeeper.errors import SpecError
 from mapkeeper.schema.models import RobotSpec, RuleErrors
 
 __all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
+
+# CPython's own SHA-256: hashlib would first initialise OpenSSL, a noticeable part of `validate`'s start-up.
+try:
+    from _sha256 import sha256 as _sha256  # type: ignore[import-not-found, unused-ignore]  # Python <= 3.11
+except ImportError:  # pragma: no cover - other Pythons
+    try:
+        from _sha2 import sha256 as _sha256  # type: ignore[import-not-found, no-redef, unused-ignore]
+    except ImportError:
+        from hashlib import sha256 as _sha256  # type: ignore[assignment, no-redef, unused-ignore]
 
 Loc = tuple[str | int, ...]
 
@@ -61,9 +69,15 @@ class _LineLoader(yaml.SafeLoader):
     """SafeLoader that refuses duplicate keys (the last one would silently win)."""
 
 
+# libyaml's composer when PyYAML has it (same nodes and marks, several times faster); the scalars are
+# constructed by one pure-Python SafeConstructor either way, so values are typed identically.
+_COMPOSER: Any = getattr(yaml, "CSafeLoader", _LineLoader)
+_CONSTRUCTOR = _LineLoader("")
+
+
 def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
     try:
-        node = yaml.compose(text, Loader=_LineLoader)
+        node = yaml.compose(text, Loader=_COMPOSER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -80,7 +94,7 @@ def _build(node: yaml.Node, loc: Loc, lines: dict[Loc, int], path: Path) -> Any:
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         for key_node, value_node in node.value:
-            key = _LineLoader(b"").construct_object(key_node, deep=True)
+            key = _CONSTRUCTOR.construct_object(key_node, deep=True)
             if key in out:
                 raise SpecError(
                     f"duplicate key {key!r}: YAML keeps only the last one, so the first is silently lost",
@@ -93,7 +107,7 @@ def _build(node: yaml.Node, loc: Loc, lines: dict[Loc, int], path: Path) -> Any:
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_build(v, (*loc, i), lines, path) for i, v in enumerate(node.value)]
-    return _LineLoader(b"").construct_object(node, deep=True)
+    return _CONSTRUCTOR.construct_object(node, deep=True)
 
 
 def _line_for(lines: dict[Loc, int], loc: Loc) -> int | None:
@@ -157,7 +171,7 @@ def parse_spec(text: str, path: Path) -> LoadedSpec:
         summary = problems[0] if len(problems) == 1 else f"{path}: {len(problems)} problems\n  " + "\n  ".join(problems)
         raise SpecError(summary, problems=problems, line=first_line) from None
     located = [Located(f, m, _line_for(lines, tuple(f.split(".")))) for f, m in warnings]
-    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    digest = _sha256(text.encode("utf-8")).hexdigest()
     return LoadedSpec(spec=spec, path=path, sha256=digest, warnings=located, lines=lines)
 
 

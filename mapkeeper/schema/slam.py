@@ -15,11 +15,9 @@ Every rule's message says why, most of them from FIELD_NOTES.md:
 
 from __future__ import annotations
 
-import difflib
 import math
-from dataclasses import dataclass, field
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from mapkeeper.schema import slam_2_6_10
 
@@ -115,8 +113,7 @@ _MAX_RANGE_SLACK_M = 1.0
 _MAX_RANGE_SLACK_RATIO = 1.25
 
 
-@dataclass(frozen=True)
-class Param:
+class Param(NamedTuple):
     """One declared parameter of a slam_toolbox release."""
 
     name: str
@@ -126,8 +123,7 @@ class Param:
     notes: str
 
 
-@dataclass(frozen=True)
-class VersionTable:
+class VersionTable(NamedTuple):
     """The declared parameters and the stock online-async file of one release."""
 
     version: str
@@ -151,8 +147,7 @@ def table(version: str) -> VersionTable:
     return _CACHE[version]
 
 
-@dataclass(frozen=True)
-class Finding:
+class Finding(NamedTuple):
     """A problem with the slam section: an error unless ``warning``."""
 
     field: str
@@ -160,8 +155,7 @@ class Finding:
     warning: bool = False
 
 
-@dataclass(frozen=True)
-class SlamLine:
+class SlamLine(NamedTuple):
     """One line of the body of the generated slam.yaml."""
 
     kind: Literal["blank", "comment", "param"]
@@ -171,8 +165,7 @@ class SlamLine:
     comment: str = ""
 
 
-@dataclass(frozen=True)
-class Change:
+class Change(NamedTuple):
     """A parameter whose value differs from the stock file (or that the stock file lacks)."""
 
     name: str
@@ -181,8 +174,7 @@ class Change:
     reason: str
 
 
-@dataclass(frozen=True)
-class ResolvedSlam:
+class ResolvedSlam(NamedTuple):
     """The slam section with every value final and typed as slam_toolbox declares it."""
 
     version: str
@@ -190,7 +182,7 @@ class ResolvedSlam:
     parameters: dict[str, Any]
     kept_map_parameters: dict[str, Any]
     changes: tuple[Change, ...]
-    findings: tuple[Finding, ...] = field(default=())
+    findings: tuple[Finding, ...] = ()
 
     @property
     def errors(self) -> list[Finding]:
@@ -262,6 +254,8 @@ def check_value(param: Param, value: Any) -> tuple[Any, str | None]:
 
 
 def _unknown(name: str, tbl: VersionTable) -> str:
+    import difflib
+
     close = difflib.get_close_matches(name, list(tbl.params), n=1, cutoff=0.6)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return f"slam_toolbox {tbl.version} has no parameter {name!r}{hint}"

@@ -203,3 +203,41 @@ def test_help_is_clear(command: str) -> None:
     r = run_cli(command, "--help")
     assert r.code == 0
     assert "usage: mapkeeper " + command in r.out
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        "base_link",
+        "/scan",
+        "solver_plugins::CeresSolver",
+        "None",
+        "yes",
+        "off",
+        "True",
+        "null",
+        "8",
+        "1e-3",
+        "a b",
+        "x:",
+        "it's",
+        "#x",
+        "",
+        "~",
+        "2026-10-01",
+        ".inf",
+    ],
+)
+def test_yaml_strings_read_back_as_the_same_string(value: str) -> None:
+    from mapkeeper.render import yaml_value
+
+    assert yaml.safe_load(f"k: {yaml_value(value)}") == {"k": value}
+
+
+@pytest.mark.parametrize("value", [8.0, 0.12, 1e-05, 1.5e20, 30.0, 40000000, True, False, [0.0, -1.5, 3.0]])
+def test_yaml_numbers_keep_their_type(value: Any) -> None:
+    from mapkeeper.render import yaml_value
+
+    back = yaml.safe_load(f"k: {yaml_value(value)}")["k"]
+    assert back == value
+    assert type(back) is type(value)

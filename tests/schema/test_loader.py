@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import pytest
@@ -19,7 +20,7 @@ def test_seed_spec_loads() -> None:
     loaded = load_spec(REPO / "specs" / "rosorin.yaml")
     assert loaded.spec.robot.name == "rosorin"
     assert loaded.spec.frames.base == "base_link"
-    assert len(loaded.sha256) == 64
+    assert loaded.sha256 == hashlib.sha256((REPO / "specs" / "rosorin.yaml").read_bytes()).hexdigest()
 
 
 def test_unknown_key_names_file_line_and_field(tmp_path: Path) -> None:
