@@ -52,6 +52,7 @@ case "${1:-}" in
   demo)
     python_setup test
     "$VENV/bin/mapkeeper" validate specs/rosorin.yaml
+    "$VENV/bin/mapkeeper" render specs/rosorin.yaml --out out/rosorin
     ;;
   test)
     system_setup

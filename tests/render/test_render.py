@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -241,3 +244,25 @@ def test_yaml_numbers_keep_their_type(value: Any) -> None:
     back = yaml.safe_load(f"k: {yaml_value(value)}")["k"]
     assert back == value
     assert type(back) is type(value)
+
+
+@pytest.mark.parametrize("command", ["validate", "render"])
+def test_start_up_imports_nothing_heavy(tmp_path: Path, command: str) -> None:
+    args = ["validate", "specs/rosorin.yaml"] if command == "validate" else ["render", "specs/rosorin.yaml"]
+    if command == "render":
+        args += ["--out", str(tmp_path / "out")]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "mapkeeper", *args],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    imported = {line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")}
+    heavy = {m for m in imported if m.split(".")[0] in {"numpy", "rich", "rosbags", "scipy", "PIL", "rclpy"}}
+    assert not heavy
+    if command == "validate":
+        assert "jinja2" not in imported
