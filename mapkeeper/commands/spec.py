@@ -112,12 +112,8 @@ def _import(args: argparse.Namespace) -> int:
     for item in result.missing:
         printer.warn(f"{args.slam_yaml}: {item['name']}: {item['message']}")
     lines = [f"# imported from {args.slam_yaml} against the stock slam_toolbox {result.version} set"]
-    for name, info in result.derived.items():
-        lines.append(
-            f"# {name} is derived from {info['from']}: set {info['from']} to {info['value']!r} "
-            "(the override may then give only its reason)"
-        )
-    text = yaml.safe_dump(result.spec_section(), sort_keys=False, default_flow_style=None, allow_unicode=True)
+    lines.extend(f"# {hint}" for hint in result.derived_hints())
+    text = yaml.safe_dump(result.spec_section(), sort_keys=False, default_flow_style=False, allow_unicode=True)
     printer.line("\n".join(lines))
     printer.line(text.rstrip("\n"))
     return 0

@@ -28,6 +28,8 @@ __all__ = [
     "BOUNDS",
     "CHOICES",
     "DERIVED",
+    "MAX_RANGE_SLACK_M",
+    "MAX_RANGE_SLACK_RATIO",
     "Change",
     "Finding",
     "Param",
@@ -109,8 +111,9 @@ DERIVED: dict[str, str] = {
 
 _LAUNCH_ONLY = ("map_file_name", "map_start_pose", "map_start_at_dock")
 
-_MAX_RANGE_SLACK_M = 1.0
-_MAX_RANGE_SLACK_RATIO = 1.25
+MAX_RANGE_SLACK_M = 1.0
+"""max_laser_range may sit this far above lidar.range_max (and no more than MAX_RANGE_SLACK_RATIO times it)."""
+MAX_RANGE_SLACK_RATIO = 1.25
 
 
 class Param(NamedTuple):
@@ -297,7 +300,7 @@ def _check_derived(name: str, value: Any, spec: RobotSpec) -> str | None:
             return f"{value} is not below lidar.range_max {lidar.range_max}: nothing would be left to map"
         return None
     if name == "max_laser_range":
-        limit = min(lidar.range_max + _MAX_RANGE_SLACK_M, lidar.range_max * _MAX_RANGE_SLACK_RATIO)
+        limit = min(lidar.range_max + MAX_RANGE_SLACK_M, lidar.range_max * MAX_RANGE_SLACK_RATIO)
         if value < lidar.range_max:
             return (
                 f"{value} is below lidar.range_max {lidar.range_max}: readings the lidar really delivers would "

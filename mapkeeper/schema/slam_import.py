@@ -19,7 +19,14 @@ from typing import Any
 import yaml
 
 from mapkeeper.errors import SpecError
-from mapkeeper.schema.slam import DERIVED, _check_declared, check_value, table
+from mapkeeper.schema.slam import (
+    DERIVED,
+    MAX_RANGE_SLACK_M,
+    MAX_RANGE_SLACK_RATIO,
+    _check_declared,
+    check_value,
+    table,
+)
 
 __all__ = ["ImportResult", "import_slam_yaml"]
 
@@ -43,6 +50,20 @@ class ImportResult:
         """The ``slam:`` section of a spec with these overrides."""
         return {"slam": {"version": self.version, "overrides": self.overrides}}
 
+    def derived_hints(self) -> list[str]:
+        """What the rest of the spec must say for the imported values of derived parameters to be accepted."""
+        hints: list[str] = []
+        for name, info in self.derived.items():
+            v, source = info["value"], info["from"]
+            if name == "min_laser_range":
+                hints.append(f"{name} {v} is derived from {source}: it needs {source} <= {v}")
+            elif name == "max_laser_range":
+                low = max(v - MAX_RANGE_SLACK_M, v / MAX_RANGE_SLACK_RATIO)
+                hints.append(f"{name} {v} is derived from {source}: it needs {source} between {low:.2f} and {v}")
+            else:
+                hints.append(f"{name} {v!r} is derived from {source}: it needs {source}: {v}")
+        return hints
+
     def to_json(self) -> dict[str, Any]:
         """The whole result as one JSON-able document."""
         return {
@@ -50,6 +71,7 @@ class ImportResult:
             "version": self.version,
             "slam": self.spec_section()["slam"],
             "derived": self.derived,
+            "derived_hints": self.derived_hints(),
             "unknown": self.unknown,
             "invalid": self.invalid,
             "missing": self.missing,

@@ -79,3 +79,11 @@ def test_import_refuses_a_file_without_parameters(tmp_path: Path) -> None:
     assert r.code == 2
     assert "no slam_toolbox parameters found" in r.err
     assert "Traceback" not in r.err
+
+
+def test_import_says_what_the_derived_values_need(tmp_path: Path) -> None:
+    src = tmp_path / "slam.yaml"
+    src.write_text(seed_slam_yaml(), encoding="utf-8")
+    hints = import_slam_yaml(src).derived_hints()
+    assert "max_laser_range 8.0 is derived from lidar.range_max: it needs lidar.range_max between 7.00 and 8.0" in hints
+    assert "base_frame 'base_link' is derived from frames.base: it needs frames.base: base_link" in hints

@@ -247,3 +247,8 @@ def test_several_problems_are_reported_together() -> None:
     assert "2 problems" in msg
     assert "throttle_scans" in msg
     assert "resolutoin" in msg
+
+
+def test_a_derived_value_out_of_bounds_points_at_its_source() -> None:
+    msg = _error({"lidar": {"range_max": 150.0}, "slam": {"overrides": {"max_laser_range": {"value": None}}}})
+    assert "lidar.range_max: as slam_toolbox's max_laser_range: 150.0 is outside the sane range" in msg
