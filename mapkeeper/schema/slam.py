@@ -321,6 +321,48 @@ def _check_derived(name: str, value: Any, spec: RobotSpec) -> str | None:
     return None
 
 
+# Read by the ROS-level scan filter (shouldProcessScan), which map_and_localization skips (parameters.csv).
+_SKIPPED_BY_MAP_AND_LOCALIZATION = ("throttle_scans", "minimum_time_interval")
+
+
+def _node_findings(spec: RobotSpec, final: dict[str, Any], stock: dict[str, Any]) -> list[Finding]:
+    """Warnings about what the chosen nodes and start order really do with the settings (FIELD_NOTES.md)."""
+    out: list[Finding] = []
+    slam = spec.slam
+    if slam.start_order == "seed":
+        out.append(
+            Finding(
+                "slam.start_order",
+                "seed: the node loads the kept graph at launch at the remembered start pose, and the first scan "
+                "after loading becomes a permanent node near that pose before any supervisor call (search "
+                "window +-0.25 m, +-20 deg); a wrong start pose spoils the graph (doubled walls). 'safe' starts "
+                "without the graph and deserializes it after set_localization_mode(true)",
+                warning=True,
+            )
+        )
+    if slam.kept_map_node == "localization_slam_toolbox_node":
+        out.append(
+            Finding(
+                "slam.kept_map_node",
+                "localization_slam_toolbox_node has no set_localization_mode: it never maps, so the kept graph "
+                "never grows and the supervisor cannot switch it; map_and_localization_slam_toolbox_node can",
+                warning=True,
+            )
+        )
+    if slam.kept_map_node == "map_and_localization_slam_toolbox_node":
+        for name in _SKIPPED_BY_MAP_AND_LOCALIZATION:
+            if name in slam.overrides and name in final and final[name] != stock.get(name):
+                out.append(
+                    Finding(
+                        f"slam.overrides.{name}",
+                        f"map_and_localization_slam_toolbox_node skips the scan filter that reads {name}: it "
+                        "changes only the mapping node (slam.launch.py, exploration)",
+                        warning=True,
+                    )
+                )
+    return out
+
+
 def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
     """Apply the stock table, derived values and overrides; collect every finding (never raises)."""
     tbl = table(spec.slam.version)
@@ -450,6 +492,8 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
                 )
                 continue
         kept[name] = value
+
+    findings.extend(_node_findings(spec, final, stock))
 
     if final.get("enable_interactive_mode", stock.get("enable_interactive_mode")) is True:
         findings.append(

@@ -266,3 +266,16 @@ def test_start_up_imports_nothing_heavy(tmp_path: Path, command: str) -> None:
     assert not heavy
     if command == "validate":
         assert "jinja2" not in imported
+
+
+def test_templates_hold_no_logic_beyond_loops_and_ifs() -> None:
+    import re
+
+    from mapkeeper.render import TEMPLATES
+
+    allowed = {"for", "endfor", "if", "elif", "else", "endif"}
+    templates = sorted(TEMPLATES.rglob("*.j2"))
+    assert len(templates) == 11
+    for path in templates:
+        tags = re.findall(r"{%-?\s*(\w+)", path.read_text(encoding="utf-8"))
+        assert set(tags) <= allowed, f"{path.name}: {set(tags) - allowed}"

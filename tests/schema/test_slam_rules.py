@@ -252,3 +252,21 @@ def test_several_problems_are_reported_together() -> None:
 def test_a_derived_value_out_of_bounds_points_at_its_source() -> None:
     msg = _error({"lidar": {"range_max": 150.0}, "slam": {"overrides": {"max_laser_range": {"value": None}}}})
     assert "lidar.range_max: as slam_toolbox's max_laser_range: 150.0 is outside the sane range" in msg
+
+
+def test_the_seed_start_order_is_a_warning_that_explains_the_trap() -> None:
+    loaded = load_patched({"slam": {"start_order": "seed"}})
+    [w] = [w for w in loaded.warnings if w.field == "slam.start_order"]
+    assert "becomes a permanent node" in w.message
+
+
+def test_the_localization_node_cannot_grow_the_kept_graph() -> None:
+    loaded = load_patched({"slam": {"kept_map_node": "localization_slam_toolbox_node"}})
+    assert any(w.field == "slam.kept_map_node" and "never grows" in w.message for w in loaded.warnings)
+
+
+def test_scan_filter_settings_do_not_reach_map_and_localization() -> None:
+    loaded = load_patched(_override("throttle_scans", 2))
+    [w] = [w for w in loaded.warnings if w.field == "slam.overrides.throttle_scans"]
+    assert "skips the scan filter" in w.message
+    assert not [w for w in load_patched({}).warnings if "scan filter" in w.message]
