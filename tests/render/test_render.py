@@ -279,3 +279,18 @@ def test_templates_hold_no_logic_beyond_loops_and_ifs() -> None:
     for path in templates:
         tags = re.findall(r"{%-?\s*(\w+)", path.read_text(encoding="utf-8"))
         assert set(tags) <= allowed, f"{path.name}: {set(tags) - allowed}"
+
+
+def test_compiled_template_cache_never_carries_one_spec_into_another(
+    tmp_path: Path, spec_with: Callable[[dict[str, Any]], LoadedSpec]
+) -> None:
+    """Two specs rendered one after the other through the same on-disk template cache keep their own hashes."""
+    env = {"MAPKEEPER_CACHE_DIR": str(tmp_path / "cache")}
+    other = spec_with({"keeping": {"periodic_save_s": 300.0}})
+    for spec, out in (("specs/rosorin.yaml", tmp_path / "a"), (str(other.path), tmp_path / "b")):
+        assert run_cli("render", spec, "--out", out, env=env).code == 0
+    assert any((tmp_path / "cache").rglob("*.cache")), "the cache was used"
+    seed_hash = hashlib.sha256((REPO / "specs" / "rosorin.yaml").read_bytes()).hexdigest()[:12]
+    for rel in RENDERED[1:]:
+        assert f"(sha256 {seed_hash})" in (tmp_path / "a" / rel).read_text(), rel
+        assert f"(sha256 {other.short_hash})" in (tmp_path / "b" / rel).read_text(), rel
