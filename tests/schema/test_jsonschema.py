@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from mapkeeper.schema.jsonschema import SCHEMA_PATH, schema_text
 from tests.helpers import run_cli
 
@@ -33,3 +35,16 @@ def test_schema_command_writes_and_checks(tmp_path: Path) -> None:
     r = run_cli("schema", "--out", out, "--check")
     assert r.code == 1
     assert "stale" in r.err
+
+
+def test_the_seed_spec_validates_against_the_schema_and_a_typo_does_not() -> None:
+    jsonschema = pytest.importorskip("jsonschema")  # comes with ansible-lint in the dev tools
+    import yaml
+
+    from tests.helpers import REPO
+
+    validator = jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text(encoding="utf-8")))
+    data = yaml.safe_load((REPO / "specs" / "rosorin.yaml").read_text(encoding="utf-8"))
+    assert list(validator.iter_errors(data)) == []
+    data["lidar"]["modle"] = "typo"
+    assert [e.validator for e in validator.iter_errors(data)] == ["additionalProperties"]
