@@ -40,11 +40,15 @@ def _temp_sibling(target: Path) -> Iterator[tuple[int, Path]]:
         raise
 
 
-def atomic_write_bytes(target: Path, data: bytes, *, mode: int = 0o644, durable: bool = True) -> None:
+def atomic_write_bytes(
+    target: Path, data: bytes, *, mode: int = 0o644, durable: bool = True, sync_dir: bool = True
+) -> None:
     """Write ``data`` to ``target`` atomically (temp + fsync + rename + dir fsync).
 
     ``durable=False`` skips the fsyncs for files that are cheap to regenerate
-    (test output, previews); the rename stays atomic either way.
+    (test output, previews); the rename stays atomic either way. ``sync_dir=False``
+    leaves the directory fsync to a caller that writes many files into it and
+    calls :func:`fsync_dir` once at the end.
     """
     target = Path(target)
     with _temp_sibling(target) as (fd, tmp):
@@ -57,13 +61,15 @@ def atomic_write_bytes(target: Path, data: bytes, *, mode: int = 0o644, durable:
             os.fsync(fd)
         os.close(fd)
         tmp.replace(target)
-    if durable:
+    if durable and sync_dir:
         fsync_dir(target.parent)
 
 
-def atomic_write_text(target: Path, text: str, *, mode: int = 0o644, durable: bool = True) -> None:
+def atomic_write_text(
+    target: Path, text: str, *, mode: int = 0o644, durable: bool = True, sync_dir: bool = True
+) -> None:
     """Write UTF-8 ``text`` atomically; see :func:`atomic_write_bytes`."""
-    atomic_write_bytes(target, text.encode("utf-8"), mode=mode, durable=durable)
+    atomic_write_bytes(target, text.encode("utf-8"), mode=mode, durable=durable, sync_dir=sync_dir)
 
 
 def replace_atomically(src: Path, dst: Path) -> None:

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
-from mapkeeper.fsutil import atomic_write_text
+from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.schema.slam import ResolvedSlam, resolve_slam
 
 if TYPE_CHECKING:
@@ -375,14 +375,20 @@ def file_mode(path: str) -> int:
 def write_tree(files: Mapping[str, str], out: Path) -> list[Path]:
     """Write rendered ``files`` under ``out`` atomically (each file: temp + fsync + rename)."""
     out = Path(out)
-    written: list[Path] = []
-    for rel in sorted(files):
+    for rel in files:
         if rel.startswith("/") or ".." in Path(rel).parts:
             raise RenderError(f"refusing to write outside the output folder: {rel}")
+    written: list[Path] = []
+    folders: dict[Path, None] = {}
+    for rel in sorted(files):
         target = out / rel
         target.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(target, files[rel], mode=file_mode(rel))
+        # each file is fsynced before its rename; each folder's entries are made durable once, below
+        atomic_write_text(target, files[rel], mode=file_mode(rel), sync_dir=False)
         written.append(target)
+        folders[target.parent] = None
+    for folder in folders:
+        fsync_dir(folder)
     return written
 
 
