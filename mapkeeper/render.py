@@ -382,9 +382,12 @@ def write_tree(files: Mapping[str, str], out: Path) -> list[Path]:
     folders: dict[Path, None] = {}
     for rel in sorted(files):
         target = out / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        # each file is fsynced before its rename; each folder's entries are made durable once, below
-        atomic_write_text(target, files[rel], mode=file_mode(rel), sync_dir=False)
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            # each file is fsynced before its rename; each folder's entries are made durable once, below
+            atomic_write_text(target, files[rel], mode=file_mode(rel), sync_dir=False)
+        except OSError as exc:
+            raise RenderError(f"cannot write {rel}: {exc.strerror or exc}", path=out) from None
         written.append(target)
         folders[target.parent] = None
     for folder in folders:

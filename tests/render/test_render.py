@@ -294,3 +294,12 @@ def test_compiled_template_cache_never_carries_one_spec_into_another(
     for rel in RENDERED[1:]:
         assert f"(sha256 {seed_hash})" in (tmp_path / "a" / rel).read_text(), rel
         assert f"(sha256 {other.short_hash})" in (tmp_path / "b" / rel).read_text(), rel
+
+
+def test_an_unwritable_output_folder_is_a_clear_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "out"
+    blocker.write_text("a file, not a folder\n")
+    r = run_cli("render", "specs/rosorin.yaml", "--out", blocker)
+    assert r.code == 2
+    assert f"error: {blocker}: cannot write" in r.err
+    assert "Traceback" not in r.err
