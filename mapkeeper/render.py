@@ -139,10 +139,19 @@ _PLAIN = re.compile(r"^[A-Za-z_/][A-Za-z0-9_/.:~-]*$")
 _RESERVED = frozenset({"y", "n", "yes", "no", "on", "off", "true", "false", "null"})
 
 
+_SINGLE_QUOTABLE = re.compile(r"^[\x20-\x7e\xa0-\ud7ff\ue000-\ufffd]*$")
+
+
 def _yaml_str(value: str) -> str:
     if _PLAIN.match(value) and not value.endswith(":") and value.lower() not in _RESERVED:
         return value
-    return "'" + value.replace("'", "''") + "'"
+    if _SINGLE_QUOTABLE.match(value):
+        return "'" + value.replace("'", "''") + "'"
+    # newlines and control characters: YAML's double-quoted style with escapes, as PyYAML writes it
+    import yaml
+
+    text = yaml.safe_dump(value, default_style='"', width=2**31, allow_unicode=True)
+    return text.removesuffix("\n...\n").rstrip("\n")
 
 
 def py_literal(value: Any) -> str:
