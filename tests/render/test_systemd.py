@@ -137,6 +137,7 @@ def test_supervisor_unit_contract(seed_files: dict[str, str]) -> None:
     assert "Environment=ROS_LOG_DIR=/var/log/rosorin-mapkeeper" in text
     u = _unit(text)["Unit"]
     assert u["BindsTo"] == u["After"] == "rosorin-nav.service"
+    assert _unit(text)["Install"]["WantedBy"] == "rosorin-nav.service"
 
 
 def test_sim_backend_adds_sim_and_needs_no_ros(rendered: Callable[..., dict[str, str]]) -> None:
