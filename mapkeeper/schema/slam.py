@@ -36,6 +36,7 @@ __all__ = [
     "ResolvedSlam",
     "SlamLine",
     "VersionTable",
+    "check_declared",
     "check_value",
     "resolve_slam",
     "table",
@@ -264,7 +265,8 @@ def _unknown(name: str, tbl: VersionTable) -> str:
     return f"slam_toolbox {tbl.version} has no parameter {name!r}{hint}"
 
 
-def _check_declared(name: str, tbl: VersionTable) -> str | None:
+def check_declared(name: str, tbl: VersionTable) -> str | None:
+    """Why ``name`` may not be set in this release (unknown, a state mirror, lifelong-only), or None."""
     p = tbl.params.get(name)
     if p is None:
         return _unknown(name, tbl)
@@ -385,7 +387,7 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
     overrides: dict[str, SlamOverride] = spec.slam.overrides
     for name, ov in overrides.items():
         where = f"slam.overrides.{name}"
-        problem = _check_declared(name, tbl)
+        problem = check_declared(name, tbl)
         if problem is not None:
             findings.append(Finding(where, problem))
             continue
@@ -439,7 +441,7 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
     kept: dict[str, Any] = {}
     for name, ov in spec.slam.kept_map_parameters.items():
         where = f"slam.kept_map_parameters.{name}"
-        problem = _check_declared(name, tbl)
+        problem = check_declared(name, tbl)
         if problem is not None:
             findings.append(Finding(where, problem))
             continue

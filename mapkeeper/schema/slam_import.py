@@ -23,7 +23,7 @@ from mapkeeper.schema.slam import (
     DERIVED,
     MAX_RANGE_SLACK_M,
     MAX_RANGE_SLACK_RATIO,
-    _check_declared,
+    check_declared,
     check_value,
     table,
 )
@@ -148,7 +148,7 @@ def import_slam_yaml(path: Path, version: str = "2.6.10") -> ImportResult:
     default_reason = f"imported from {Path(path).name}"
     for name, value in params.items():
         line, comment = comments.get(name, (None, ""))
-        problem = _check_declared(name, tbl)
+        problem = check_declared(name, tbl)
         if problem is not None:
             result.unknown.append({"name": name, "line": line, "message": problem})
             continue
