@@ -43,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for register in GROUPS:
         register(sub)
+    for choice in sub.choices.values():
+        choice.set_defaults(group_parser=choice)
     return parser
 
 
@@ -51,8 +53,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler = getattr(args, "handler", None)
-    if handler is None:  # a group given without its verb
-        parser.parse_args([*(argv if argv is not None else sys.argv[1:]), "--help"])
+    if handler is None:  # a group given without its verb: show that group's usage, exit 2
+        group = getattr(args, "group_parser", None)
+        (group if isinstance(group, argparse.ArgumentParser) else parser).print_help(sys.stderr)
         return 2
     try:
         code = handler(args)
