@@ -1,0 +1,126 @@
+"""Direct readers for the few CDR messages a bag check needs (LaserScan, Odometry, TFMessage).
+
+A 1 GB drive is mostly LaserScan. Building a Python object per message (rosbags' deserializer)
+costs more than the check itself, so these functions read just the fields the checks use
+straight from the little-endian CDR bytes: header stamps and frame ids with ``struct``, the
+ranges array as a zero-copy ``numpy.frombuffer`` view. The layouts are the fixed ROS 2 Humble
+ones (REP-2003 CDR: 4-byte encapsulation header, then fields aligned to their size relative to
+the end of that header). Anything else (big-endian data, ROS 1 bags) returns ``None`` and the
+caller falls back to rosbags' deserializer, so a surprise costs speed, never correctness; the
+tests compare every field with rosbags' own deserialization.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["Pose2D", "ScanView", "TfEdge", "is_cdr_le", "read_odometry", "read_scan", "read_tf"]
+
+_U32 = struct.Struct("<I")
+_STAMP_LEN = struct.Struct("<iII")  # header.stamp.sec, .nanosec, frame_id length
+_SCAN_FIELDS = struct.Struct("<7fI")  # angle_min .. range_max, len(ranges)
+_POSE = struct.Struct("<7d")  # position x y z, orientation x y z w
+
+
+class ScanView(NamedTuple):
+    """The LaserScan fields the checks read; ``ranges`` is a read-only view into the message bytes."""
+
+    stamp_ns: int
+    frame_id: str
+    angle_min: float
+    angle_max: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    ranges: npt.NDArray[np.float32]
+
+
+class Pose2D(NamedTuple):
+    """A planar pose read from Odometry or a transform: header stamp, frames, x, y, yaw."""
+
+    stamp_ns: int
+    frame_id: str
+    child_frame_id: str
+    x: float
+    y: float
+    yaw: float
+
+
+class TfEdge(NamedTuple):
+    """One transform of a TFMessage, reduced to the plane."""
+
+    stamp_ns: int
+    parent: str
+    child: str
+    x: float
+    y: float
+    yaw: float
+
+
+def is_cdr_le(raw: bytes | memoryview) -> bool:
+    """Whether ``raw`` starts with the little-endian plain CDR encapsulation header (00 01)."""
+    return len(raw) >= 4 and raw[0] == 0 and raw[1] == 1
+
+
+def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def _align(pos: int, n: int) -> int:
+    # CDR alignment counts from the end of the 4-byte encapsulation header.
+    return 4 + ((pos - 4 + n - 1) & ~(n - 1))
+
+
+def _header(raw: bytes, pos: int) -> tuple[int, str, int]:
+    sec, nsec, slen = _STAMP_LEN.unpack_from(raw, pos)
+    start = pos + 12
+    frame = raw[start : start + slen - 1].decode() if slen else ""
+    return sec * 1_000_000_000 + nsec, frame, start + slen
+
+
+def read_scan(raw: bytes) -> ScanView | None:
+    """Read a sensor_msgs/msg/LaserScan; ``None`` when the bytes are not little-endian CDR."""
+    if not is_cdr_le(raw):
+        return None
+    stamp, frame, pos = _header(raw, 4)
+    pos = _align(pos, 4)
+    a_min, a_max, a_inc, _t_inc, _scan_t, r_min, r_max, n = _SCAN_FIELDS.unpack_from(raw, pos)
+    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=pos + _SCAN_FIELDS.size)
+    return ScanView(stamp, frame, a_min, a_max, a_inc, r_min, r_max, ranges)
+
+
+def read_odometry(raw: bytes) -> Pose2D | None:
+    """Read the header, child frame and planar pose of a nav_msgs/msg/Odometry."""
+    if not is_cdr_le(raw):
+        return None
+    stamp, frame, pos = _header(raw, 4)
+    pos = _align(pos, 4)
+    (clen,) = _U32.unpack_from(raw, pos)
+    child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
+    pos = _align(pos + 4 + clen, 8)
+    x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
+    return Pose2D(stamp, frame, child, x, y, _yaw(qx, qy, qz, qw))
+
+
+def read_tf(raw: bytes) -> list[TfEdge] | None:
+    """Read every transform of a tf2_msgs/msg/TFMessage, reduced to the plane."""
+    if not is_cdr_le(raw):
+        return None
+    (count,) = _U32.unpack_from(raw, 4)
+    pos = 8
+    edges: list[TfEdge] = []
+    for _ in range(count):
+        stamp, parent, pos = _header(raw, _align(pos, 4))
+        pos = _align(pos, 4)
+        (clen,) = _U32.unpack_from(raw, pos)
+        child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
+        pos = _align(pos + 4 + clen, 8)
+        x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
+        pos += _POSE.size
+        edges.append(TfEdge(stamp, parent, child, x, y, _yaw(qx, qy, qz, qw)))
+    return edges
