@@ -337,15 +337,15 @@ class _Pass:
                 self.handlers[topic] = self._driver_handler(topic)
             elif msgtype == BATTERY:
                 self.handlers[topic] = self._battery_handler(topic)
-        unknown = sorted(f"{t} ({types[t]})" for t in self.handlers if t in types and not self._known(t))
+        # topics the checks read by name: an unknown type there is bad input, not "nothing recorded"
+        named = {wanted, "/tf", "/tf_static", "/odom", settings.driver_topic, *self.handlers}
+        known = {t.topic: t.known for t in bag.topics()}
+        unknown = sorted(f"{t} ({types[t]})" for t in named if t in types and not known[t])
         if unknown:
             raise BagError(
                 "message types unknown to this bag's definitions and to the Humble typestore: " + ", ".join(unknown),
                 path=bag.path,
             )
-
-    def _known(self, topic: str) -> bool:
-        return next(t.known for t in self.bag.topics() if t.topic == topic)
 
     # decoders: CDR fast path, rosbags for ROS 1 or anything unusual
     def _scan(self, raw: bytes) -> _cdr.ScanView:
@@ -726,9 +726,7 @@ def _report_motion(report: BagReport, p: _Pass) -> None:
         text = "; ".join(_fmt_window(w) for w in report.plugged_windows)
         report.checks.append(Check("motion while plugged in", "fail", f"{source} moves while plugged in: {text}"))
     else:
-        report.checks.append(
-            Check("motion while plugged in", "ok", f"no motion while plugged in ({report.plugged_source})")
-        )
+        report.checks.append(Check("motion while plugged in", "ok", f"none ({report.plugged_source})"))
     if p.bad_state:
         report.checks.append(
             Check(

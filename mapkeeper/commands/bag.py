@@ -118,7 +118,12 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, help="DIR/NAME: writes NAME.yaml and NAME.pgm")
     p.add_argument("--format", choices=["pgm", "png"], default="pgm", help="image format (default pgm)")
     p.add_argument("--mode", choices=["trinary", "scale", "raw"], default="trinary", help="map_saver mode")
-    p.add_argument("--free-thresh", type=float, default=0.25, help="map_saver's free threshold (default 0.25)")
-    p.add_argument("--occupied-thresh", type=float, default=0.65, help="map_saver's occupied threshold (0.65)")
+    p.add_argument(
+        "--free-thresh",
+        type=float,
+        default=0.196,
+        help="free threshold (default 0.196: map_server reloads 205 as unknown)",
+    )
+    p.add_argument("--occupied-thresh", type=float, default=0.65, help="occupied threshold (default 0.65)")
     add_json(p)
     p.set_defaults(handler=_map)

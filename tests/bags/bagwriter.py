@@ -106,6 +106,7 @@ class Drive:
     frames: tuple[str, str, str] = ("map", "odom", "base_link")
     scan_frame: str = "laser"
     lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # laser in the base frame (x, y, yaw)
+    static_child: str | None = None  # frame /tf_static links to base (default: scan_frame)
     scan_topic: str = "/scan"
     beams: int = 360
     range_min: float = 0.12  # header values
@@ -209,7 +210,7 @@ def _messages(drive: Drive, room: Room) -> Iterator[tuple[str, int, Any]]:
     inc = 2 * math.pi / drive.beams
     types = TS.types
 
-    yield "/tf_static", 0, _tf([_transform(0, base_f, drive.scan_frame, drive.lidar_mount)])
+    yield "/tf_static", 0, _tf([_transform(0, base_f, drive.static_child or drive.scan_frame, drive.lidar_mount)])
     for topic, msgtype in drive.extra_topics.items():
         yield topic, 0, types[msgtype]()
     for t, _prio, kind in events:

@@ -1,0 +1,145 @@
+"""`mapkeeper bag map`: an OccupancyGrid recorded in a bag, written as a map_server map.
+
+The grid is written through :func:`mapkeeper.maps.save_map`, i.e. exactly as Nav2's map_saver
+writes it (trinary: 254 free, 0 occupied, 205 unknown; row 0 of the grid is the bottom image row),
+with the safe free_thresh 0.196 by default so that map_server reloads unknown cells as unknown.
+The bag is streamed and only the raw bytes of the newest eligible grid are kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from mapkeeper.bags.reader import BagReader
+from mapkeeper.errors import BagError, UsageError
+
+__all__ = ["MapExport", "export_map", "parse_at"]
+
+OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+
+
+@dataclass(frozen=True)
+class MapExport:
+    """What `bag map` wrote and which grid it took."""
+
+    yaml_path: Path
+    image_path: Path
+    width: int
+    height: int
+    resolution: float
+    origin: tuple[float, float, float]
+    bag_time_ns: int
+    offset_s: float
+    index: int
+    count: int
+
+    def to_json(self) -> dict[str, Any]:
+        """The export as a JSON-ready document."""
+        return {
+            "yaml": str(self.yaml_path),
+            "image": str(self.image_path),
+            "width": self.width,
+            "height": self.height,
+            "resolution": self.resolution,
+            "origin": list(self.origin),
+            "bag_time_ns": self.bag_time_ns,
+            "offset_s": self.offset_s,
+            "index": self.index,
+            "count": self.count,
+        }
+
+
+def parse_at(text: str) -> float | None:
+    """``last`` -> None, else seconds from the bag start (>= 0); UsageError otherwise."""
+    if text == "last":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise UsageError(f"--at {text!r}: expected 'last' or seconds from the bag start") from None
+    if not math.isfinite(value) or value < 0:
+        raise UsageError(f"--at {text!r}: seconds from the bag start must be finite and >= 0")
+    return value
+
+
+def _float32_value(x: float) -> float:
+    """The shortest decimal that is the same float32 (MapMetaData.resolution is float32: 0.05, not 0.0500000007)."""
+    import numpy as np
+
+    return float(np.format_float_positional(np.float32(x), unique=True, trim="-"))
+
+
+def export_map(
+    bag_path: Path,
+    out: Path,
+    *,
+    topic: str = "/map",
+    at: float | None = None,
+    image_format: Literal["pgm", "png"] = "pgm",
+    mode: Literal["trinary", "scale", "raw"] = "trinary",
+    free_thresh: float = 0.196,
+    occupied_thresh: float = 0.65,
+) -> MapExport:
+    """Write the newest grid on ``topic`` (at or before ``at`` seconds from the bag start) as ``out``.yaml + image."""
+    import numpy as np
+
+    from mapkeeper.maps import OccupancyMap, save_map
+
+    if out.suffix in (".yaml", ".yml", ".pgm", ".png"):
+        out = out.with_suffix("")
+    with BagReader(bag_path) as bag:
+        infos = {t.topic: t for t in bag.topics()}
+        grids = sorted(t for t, i in infos.items() if i.msgtype == OCCUPANCY_GRID)
+        info = infos.get(topic)
+        if info is None:
+            have = ", ".join(grids) if grids else "none"
+            raise BagError(f"no topic {topic} in this bag (OccupancyGrid topics: {have})", path=bag_path)
+        if info.msgtype != OCCUPANCY_GRID:
+            raise BagError(f"{topic} is {info.msgtype}, not {OCCUPANCY_GRID}", path=bag_path)
+        if not info.known:
+            raise BagError(f"{topic}: type {info.msgtype} is unknown to this bag and the Humble typestore")
+        limit = None if at is None else bag.start_ns + round(at * 1e9)
+        chosen: tuple[int, bytes] | None = None
+        index = count = 0
+        first_ns: int | None = None
+        for _topic, _type, ns, raw in bag.messages({topic}):
+            first_ns = ns if first_ns is None else first_ns
+            count += 1
+            if limit is None or ns <= limit:
+                chosen, index = (ns, raw), count - 1
+        if chosen is None:
+            if first_ns is None:
+                raise BagError(f"{topic} has no messages", path=bag_path)
+            raise BagError(
+                f"no map on {topic} at or before {at:g} s; the first is at {(first_ns - bag.start_ns) / 1e9:.3f} s",
+                path=bag_path,
+            )
+        msg = bag.deserialize(chosen[1], OCCUPANCY_GRID)
+        start_ns = bag.start_ns
+    width, height = int(msg.info.width), int(msg.info.height)
+    data = np.asarray(msg.data, dtype=np.int8)
+    if width <= 0 or height <= 0 or data.size != width * height:
+        raise BagError(f"{topic}: grid data has {data.size} cells, info says {width} x {height}", path=bag_path)
+    o, q = msg.info.origin.position, msg.info.origin.orientation
+    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    grid = OccupancyMap(
+        data=data.reshape(height, width), resolution=_float32_value(msg.info.resolution), origin=(o.x, o.y, yaw)
+    )
+    yaml_path, image_path = save_map(
+        grid, out, image_format=image_format, mode=mode, free_thresh=free_thresh, occupied_thresh=occupied_thresh
+    )
+    return MapExport(
+        yaml_path,
+        image_path,
+        width,
+        height,
+        grid.resolution,
+        grid.origin,
+        chosen[0],
+        round((chosen[0] - start_ns) / 1e9, 3),
+        index,
+        count,
+    )
