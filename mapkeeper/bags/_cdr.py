@@ -114,13 +114,18 @@ def read_tf(raw: bytes) -> list[TfEdge] | None:
     (count,) = _U32.unpack_from(raw, 4)
     pos = 8
     edges: list[TfEdge] = []
+    stamp_len, u32, pose = _STAMP_LEN.unpack_from, _U32.unpack_from, _POSE.unpack_from
     for _ in range(count):
-        stamp, parent, pos = _header(raw, _align(pos, 4))
-        pos = _align(pos, 4)
-        (clen,) = _U32.unpack_from(raw, pos)
+        pos = 4 + ((pos + 3 - 4) & ~3)
+        sec, nsec, plen = stamp_len(raw, pos)
+        start = pos + 12
+        parent = raw[start : start + plen - 1].decode() if plen else ""
+        pos = 4 + ((start + plen + 3 - 4) & ~3)
+        (clen,) = u32(raw, pos)
         child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
-        pos = _align(pos + 4 + clen, 8)
-        x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
-        pos += _POSE.size
-        edges.append(TfEdge(stamp, parent, child, x, y, _yaw(qx, qy, qz, qw)))
+        pos = 4 + ((pos + 4 + clen + 7 - 4) & ~7)
+        x, y, _z, qx, qy, qz, qw = pose(raw, pos)
+        pos += 56
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw))
     return edges

@@ -305,6 +305,7 @@ class _Pass:
 
     def __init__(self, bag: BagReader, settings: CheckSettings) -> None:
         self.bag = bag
+        self.ros2 = bag.ros2
         self.s = settings
         self.topic_stats: dict[str, list[int]] = {}
         self.links: dict[tuple[str, str], _Link] = {}
@@ -349,7 +350,7 @@ class _Pass:
 
     # decoders: CDR fast path, rosbags for ROS 1 or anything unusual
     def _scan(self, raw: bytes) -> _cdr.ScanView:
-        view = _cdr.read_scan(raw) if self.bag.ros2 else None
+        view = _cdr.read_scan(raw) if self.ros2 else None
         if view is not None:
             return view
         m = self.bag.deserialize(raw, LASER_SCAN)
@@ -365,7 +366,7 @@ class _Pass:
         )
 
     def _odom(self, raw: bytes) -> _cdr.Pose2D:
-        pose = _cdr.read_odometry(raw) if self.bag.ros2 else None
+        pose = _cdr.read_odometry(raw) if self.ros2 else None
         if pose is not None:
             return pose
         m = self.bag.deserialize(raw, ODOMETRY)
@@ -375,7 +376,7 @@ class _Pass:
         return _cdr.Pose2D(stamp, m.header.frame_id, m.child_frame_id, p.x, p.y, yaw)
 
     def _tf(self, raw: bytes) -> list[_cdr.TfEdge]:
-        edges = _cdr.read_tf(raw) if self.bag.ros2 else None
+        edges = _cdr.read_tf(raw) if self.ros2 else None
         if edges is not None:
             return edges
         out = []

@@ -132,6 +132,7 @@ class PhantomDetector:
     phantom_share: float = 0.7
     moved_share: float = 0.5
     lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # lidar pose in the base frame
+    max_beams: int = 400
     comparisons: list[Comparison] = field(default_factory=list)
     _pose: tuple[float, float, float] | None = None
     _path_m: float = 0.0
@@ -158,6 +159,11 @@ class PhantomDetector:
         """A new scan (bag time ``ns``); compares it with the reference once odometry claims enough motion."""
         if self._pose is None:
             return
+        # at most max_beams beams take part: plenty for the vote, and the cost per comparison stays flat
+        stride = -(-int(ranges.shape[0]) // self.max_beams)
+        if stride > 1:
+            ranges = ranges[::stride]
+            angle_increment *= stride
         geometry = (int(ranges.shape[0]), round(angle_min, 6), round(angle_increment, 9))
         ref = self._ref
         if ref is None or ref.geometry != geometry:
