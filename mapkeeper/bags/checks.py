@@ -701,8 +701,8 @@ def _report_motion(report: BagReport, p: _Pass) -> None:
     start = report.start_ns
     source = p.odom_topic or (f"tf {p.s.odom_frame} -> {p.tf_motion_child}" if p.tf_motion_child else "")
     report.motion_source = source
-    comps = Counter(c.verdict for c in p.phantom.comparisons)
-    report.phantom_comparisons = {k: comps.get(k, 0) for k in ("moved", "phantom", "undecided")}
+    comps = p.phantom.verdicts
+    report.phantom_comparisons = dict(comps)
     if not source or p.motion_scan is None:
         missing = "odometry" if not source else "a scan"
         report.checks.append(Check("phantom motion", "skip", f"no {missing} recorded"))

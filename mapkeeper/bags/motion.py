@@ -10,7 +10,8 @@ beams where the two hypotheses predict clearly different ranges vote (|predicted
 ``informative_m``); in a featureless corridor few beams do, the comparison is *undecided* and no
 alarm is raised. A comparison whose informative beams mostly fit "no motion" is *phantom*;
 consecutive phantom comparisons (undecided ones in between allowed) form a window.
-Everything is vectorised over the beams of one scan (numpy), and only one reference scan is kept.
+Everything is vectorised over the beams of one scan (numpy); only one reference scan and the
+current run of comparisons are kept, so memory does not grow with the bag.
 """
 
 from __future__ import annotations
@@ -95,16 +96,27 @@ def compare_scans(
     c, s = math.cos(motion[2]), math.sin(motion[2])
     qx, qy = c * px + s * py, -s * px + c * py
     r_moved = np.hypot(qx, qy)
-    j = np.rint((np.arctan2(qy, qx) - angle_min) / angle_increment).astype(np.int64)
+    # compare at the moved point's own bearing, interpolating both scans between their two nearest
+    # beams; where neighbouring beams differ by more than informative_m (grazing walls, edges) the
+    # bearing is too uncertain to vote, or a wall seen at a slant would look like a change
+    f = (np.arctan2(qy, qx) - angle_min) / angle_increment
     if abs(n * angle_increment - 2 * math.pi) < 2 * abs(angle_increment):
-        j %= n
-        inside = np.ones(j.shape, dtype=bool)
+        f %= n
+        i0 = np.floor(f).astype(np.int64) % n
+        i1 = (i0 + 1) % n
+        inside = np.ones(f.shape, dtype=bool)
     else:
-        inside = (j >= 0) & (j < n)
-        j = np.clip(j, 0, n - 1)
-    r_static = a[j]
-    seen = b[j]
-    usable = inside & valid_b[j] & valid_a[j] & (np.abs(r_moved - r_static) > informative_m)
+        inside = (f >= 0) & (f <= n - 1)
+        i0 = np.clip(np.floor(f).astype(np.int64), 0, max(n - 2, 0))
+        i1 = np.minimum(i0 + 1, n - 1)
+    w = f - np.floor(f)
+    a0, a1, b0, b1 = a[i0], a[i1], b[i0], b[i1]
+    with np.errstate(invalid="ignore"):  # inf - inf where a beam has no return; masked out below
+        smooth = (np.abs(a1 - a0) < informative_m) & (np.abs(b1 - b0) < informative_m)
+        r_static = a0 + w * (a1 - a0)
+        seen = b0 + w * (b1 - b0)
+        usable = inside & valid_a[i0] & valid_a[i1] & valid_b[i0] & valid_b[i1] & smooth
+        usable &= np.abs(r_moved - r_static) > informative_m
     count = int(np.count_nonzero(usable))
     if count == 0:
         return 0, 0.0
@@ -133,7 +145,13 @@ class PhantomDetector:
     moved_share: float = 0.5
     lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # lidar pose in the base frame
     max_beams: int = 400
-    comparisons: list[Comparison] = field(default_factory=list)
+    min_claimed_m: float = 0.2  # a window must claim this much motion (or min_claimed_rad)
+    min_claimed_rad: float = 0.3
+    verdicts: dict[str, int] = field(default_factory=lambda: {"moved": 0, "phantom": 0, "undecided": 0})
+    last: Comparison | None = None
+    _windows: list[MotionWindow] = field(default_factory=list)
+    _run: list[float] | None = None  # start_ns, end_ns, metres, radians up to the last phantom comparison
+    _pending: tuple[float, float] = (0.0, 0.0)  # undecided motion after the last phantom comparison
     _pose: tuple[float, float, float] | None = None
     _path_m: float = 0.0
     _turn: float = 0.0
@@ -190,8 +208,31 @@ class PhantomDetector:
                 verdict = "phantom"
             elif share <= self.moved_share:
                 verdict = "moved"
-        self.comparisons.append(Comparison(ref.ns, ns, self._path_m, self._turn, count, share, verdict))
+        self._add(Comparison(ref.ns, ns, self._path_m, self._turn, count, share, verdict))
         self._reset(ns, ranges, geometry)
+
+    def _add(self, c: Comparison) -> None:
+        """Fold one comparison into the windows (only the current run is kept: memory stays flat)."""
+        self.last = c
+        self.verdicts[c.verdict] += 1
+        if c.verdict == "phantom":
+            if self._run is None:
+                self._run = [float(c.start_ns), float(c.end_ns), c.claimed_m, c.claimed_rad]
+            else:
+                self._run[1] = float(c.end_ns)
+                self._run[2] += self._pending[0] + c.claimed_m
+                self._run[3] += self._pending[1] + c.claimed_rad
+            self._pending = (0.0, 0.0)
+        elif c.verdict == "undecided":
+            if self._run is not None:
+                self._pending = (self._pending[0] + c.claimed_m, self._pending[1] + c.claimed_rad)
+        else:
+            self._close()
+
+    def _close(self) -> None:
+        run, self._run, self._pending = self._run, None, (0.0, 0.0)
+        if run is not None and (run[2] >= self.min_claimed_m or run[3] >= self.min_claimed_rad):
+            self._windows.append(MotionWindow(int(run[0]), int(run[1]), run[2], run[3]))
 
     def _reset(self, ns: int, ranges: npt.NDArray[np.float32], geometry: tuple[int, float, float]) -> None:
         assert self._pose is not None
@@ -199,28 +240,10 @@ class PhantomDetector:
         self._path_m = 0.0
         self._turn = 0.0
 
-    def windows(self, *, min_claimed_m: float = 0.2, min_claimed_rad: float = 0.3) -> list[MotionWindow]:
+    def windows(self) -> list[MotionWindow]:
         """Phantom windows: runs of phantom comparisons (undecided ones between them allowed)."""
-        out: list[MotionWindow] = []
-        run: list[Comparison] = []
-
-        def close() -> None:
-            while run and run[-1].verdict != "phantom":
-                run.pop()
-            if run:
-                m = sum(c.claimed_m for c in run)
-                rad = sum(c.claimed_rad for c in run)
-                if m >= min_claimed_m or rad >= min_claimed_rad:
-                    out.append(MotionWindow(run[0].start_ns, run[-1].end_ns, m, rad))
-            run.clear()
-
-        for c in self.comparisons:
-            if c.verdict == "phantom" or (c.verdict == "undecided" and run):
-                run.append(c)
-            elif c.verdict == "moved":
-                close()
-        close()
-        return out
+        self._close()
+        return list(self._windows)
 
 
 @dataclass

@@ -192,6 +192,8 @@ def test_real_corridor_drive_has_no_phantom_motion() -> None:
     assert scan["header_limits"] == [[0.15, 12.0]]
     assert 0.005 < scan["beyond_max_of_finite_share"] < 0.03
     assert doc["exit"] == 0
+    # in-process too, so that numpy warnings (inf readings) fail the test under -W error
+    assert check_bag(shared_path("data/bags/comprobo22_macfirst_floor_take_2"), CheckSettings()).ok
 
 
 def test_real_drive_with_frozen_scans_is_found() -> None:
@@ -238,3 +240,23 @@ def test_bag_commands_keep_rosbags_out_of_validate() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
+
+
+@pytest.mark.parametrize("doors", [False, True])
+def test_straight_corridor_is_no_false_alarm(tmp_path: Path, doors: bool) -> None:
+    from tests.bags.bagwriter import Drive, Room, write_drive
+
+    # a 2 m wide corridor whose ends are out of range: scan after scan looks the same, yet the
+    # robot drives 9 m; with door frames every 3 m the scans show the motion
+    r = 1000.0  # a circle this large is a straight line over 9 m (start at x = r, heading +y)
+    segs = [(r - 1.0, -60.0, r - 1.0, 60.0), (r + 1.0, -60.0, r + 1.0, 60.0)]
+    if doors:
+        segs += [(r + 1.0, y, r + 0.7, y) for y in range(-3, 15, 3)]
+    bag = write_drive(tmp_path / "corridor", Drive(duration_s=30.0, radius=r, map_odom_hz=None), Room(tuple(segs)))
+    report = check_bag(bag, _settings())
+    assert report.phantom_windows == []
+    assert _status(report)["phantom motion"] == "ok"
+    if doors:
+        assert report.phantom_comparisons["moved"] > 20
+    else:
+        assert report.phantom_comparisons["moved"] + report.phantom_comparisons["phantom"] < 5
