@@ -3,8 +3,8 @@
     /work/venv/bin/python -m bench.bench_bags [--size-gb 1.0] [--dir /tmp] [--keep]
 
 Generates a rosbag2 (version 8, sqlite3, Humble's default) of at least ``--size-gb`` of LaserScan
-(1440 beams with intensities, 10 Hz), Odometry (50 Hz) and TF (odom -> base_link and map -> odom,
-50 Hz each) from a robot driving laps of a walled room (ray-cast scans, matching odometry), then runs,
+(1440 beams with intensities, 10 Hz), Odometry (--odom-hz, default 50) and TF (odom -> base_link, map -> odom,
+same rate) from a robot driving laps of a walled room (ray-cast scans, matching odometry), then runs,
 each in its own child process, in this order:
 
 1. raw: rosbags streams every message without deserializing (warms the page cache; reference only),
@@ -14,6 +14,8 @@ each in its own child process, in this order:
 It prints the throughput of each (payload MB/s), the ratio check / baseline (target >= 0.6) and the
 peak RSS of the check process (os.wait4 rusage of that child; target <= 300 MB). The bag is deleted
 afterwards unless ``--keep`` is given (then it is reused by the next run with the same size).
+With ``--odom-hz 10`` the bag is scan-heavy (rosbags' best case per byte); its map -> odom then runs
+at 10 Hz and the check reports that rate as a failure, as it should.
 """
 
 from __future__ import annotations
@@ -34,12 +36,11 @@ REPO = Path(__file__).resolve().parent.parent
 
 BEAMS = 1440
 SCAN_HZ = 10
-ODOM_HZ = 50
 LAP_S = 28.0  # one lap of the circle; scans repeat exactly every lap
 RADIUS = 1.3
 
 
-def _generate(path: Path, size_bytes: int) -> dict[str, int]:
+def _generate(path: Path, size_bytes: int, odom_hz: int = 50) -> dict[str, int]:
     """Write the bench bag with message templates patched in place (fast: no per-message serializer)."""
     import numpy as np
     from rosbags.rosbag2 import Writer
@@ -143,9 +144,9 @@ def _generate(path: Path, size_bytes: int) -> dict[str, int]:
         writer.write(c_static, START_NS, ts.serialize_cdr(static, "tf2_msgs/msg/TFMessage"))
         tick = 0  # 50 Hz ticks
         while written < size_bytes:
-            ns = START_NS + tick * (10**9 // ODOM_HZ)
+            ns = START_NS + tick * (10**9 // odom_hz)
             sec, nsec = divmod(ns, 10**9)
-            a = w * tick / ODOM_HZ
+            a = w * tick / odom_hz
             x, y, yaw = RADIUS * math.cos(a), RADIUS * math.sin(a), a + math.pi / 2
             qz, qw = math.sin(yaw / 2), math.cos(yaw / 2)
             stamp_s.pack_into(odom_tpl, 4, sec, nsec)
@@ -159,8 +160,8 @@ def _generate(path: Path, size_bytes: int) -> dict[str, int]:
             written += len(odom_tpl) + len(tf_odom) + len(tf_map)
             counts["odom"] += 1
             counts["tf"] += 2
-            if tick % (ODOM_HZ // SCAN_HZ) == 0:
-                k = tick // (ODOM_HZ // SCAN_HZ)
+            if tick % (odom_hz // SCAN_HZ) == 0:
+                k = tick // (odom_hz // SCAN_HZ)
                 stamp_s.pack_into(scan_tpl, 4, sec, nsec)
                 scan_tpl[ranges_at : ranges_at + 4 * BEAMS] = scans[k % lap_scans].tobytes()
                 writer.write(c_scan, ns + 3000, bytes(scan_tpl))
@@ -211,9 +212,16 @@ def main() -> int:
     ap.add_argument("--size-gb", type=float, default=1.0, help="payload size of the generated bag (default 1.0)")
     ap.add_argument("--dir", type=Path, default=Path("/tmp"), help="where the bag is generated (default /tmp)")
     ap.add_argument("--keep", action="store_true", help="keep the bag for the next run (default: delete it)")
+    ap.add_argument(
+        "--odom-hz",
+        type=int,
+        choices=[10, 20, 50],
+        default=50,
+        help="Odometry and TF rate (default 50; 10 makes the bag scan-heavy, rosbags' best case)",
+    )
     args = ap.parse_args()
     size = int(args.size_gb * 1e9)
-    bag = args.dir / f"mapkeeper-bench-bag-{size}"
+    bag = args.dir / f"mapkeeper-bench-bag-{size}-{args.odom_hz}hz"
     info = bag / "bench.json"
     if bag.exists() and not info.exists():
         shutil.rmtree(bag)
@@ -223,7 +231,7 @@ def main() -> int:
             print(f"reusing {bag}")
         else:
             t0 = time.perf_counter()
-            counts = _generate(bag, size)
+            counts = _generate(bag, size, args.odom_hz)
             info.write_text(json.dumps(counts))
             print(f"generated {bag} in {time.perf_counter() - t0:.1f} s")
         disk = sum(p.stat().st_size for p in bag.iterdir())
@@ -243,11 +251,12 @@ def main() -> int:
             )
         out, wall, rss = _child_rss([py, "-m", "mapkeeper", "bag", "check", str(bag), "--json"])
         doc = json.loads(out)
+        failed = ", ".join(c["name"] for c in doc["checks"] if c["status"] == "fail")
         results["check"] = (wall, rss)
         payload = counts["payload_bytes"]
         print(
             f"check    mapkeeper bag check   : {wall:6.2f} s, {payload / 1e6 / wall:7.1f} MB/s, peak RSS {rss:6.1f} MB"
-            f" (ok={doc['ok']}, phantom comparisons {doc['phantom_comparisons']})"
+            f" (failed: {failed or 'none'}; phantom comparisons {doc['phantom_comparisons']})"
         )
         ratio = results["baseline"][0] / wall
         print(f"ratio check / baseline throughput: {ratio:.2f}x (target >= 0.6)")

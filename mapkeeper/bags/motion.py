@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -69,6 +70,12 @@ def _inverse(a: tuple[float, float, float]) -> tuple[float, float, float]:
     return -(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2]
 
 
+@lru_cache(maxsize=16)
+def _beam_directions(n: int, angle_min: float, angle_increment: float) -> tuple[npt.NDArray[np.float64], ...]:
+    phi = angle_min + angle_increment * np.arange(n)
+    return np.cos(phi), np.sin(phi)
+
+
 def compare_scans(
     ref: npt.NDArray[np.float32],
     cur: npt.NDArray[np.float32],
@@ -86,37 +93,41 @@ def compare_scans(
     informative beams and the share of them that fit "nothing moved" better.
     """
     n = ref.shape[0]
-    a = ref.astype(np.float64)
-    b = cur.astype(np.float64)
-    valid_a = np.isfinite(a) & (a > range_min) & (a < range_max)
-    valid_b = np.isfinite(b) & (b > range_min) & (b < range_max)
-    phi = angle_min + angle_increment * np.arange(n)
-    idx = np.flatnonzero(valid_a)
-    px, py = a[idx] * np.cos(phi[idx]) - motion[0], a[idx] * np.sin(phi[idx]) - motion[1]
+    # readings outside the header limits (and inf/nan) become NaN once: every comparison with them
+    # is then False, which masks them below without any further validity arrays
+    a = np.where((ref > range_min) & (ref < range_max), ref, np.float32(np.nan))
+    b = np.where((cur > range_min) & (cur < range_max), cur, np.float32(np.nan))
+    cos_phi, sin_phi = _beam_directions(n, angle_min, angle_increment)
+    idx = np.flatnonzero(~np.isnan(a))
+    ra = a[idx]
+    px, py = ra * cos_phi[idx] - motion[0], ra * sin_phi[idx] - motion[1]
     c, s = math.cos(motion[2]), math.sin(motion[2])
-    qx, qy = c * px + s * py, -s * px + c * py
+    qx, qy = c * px + s * py, c * py - s * px
     r_moved = np.hypot(qx, qy)
     # compare at the moved point's own bearing, interpolating both scans between their two nearest
     # beams; where neighbouring beams differ by more than informative_m (grazing walls, edges) the
     # bearing is too uncertain to vote, or a wall seen at a slant would look like a change
     f = (np.arctan2(qy, qx) - angle_min) / angle_increment
-    if abs(n * angle_increment - 2 * math.pi) < 2 * abs(angle_increment):
+    full_circle = abs(n * angle_increment - 2 * math.pi) < 2 * abs(angle_increment)
+    if full_circle:
         f %= n
-        i0 = np.floor(f).astype(np.int64) % n
-        i1 = (i0 + 1) % n
-        inside = np.ones(f.shape, dtype=bool)
+        i0 = f.astype(np.int64)
+        i1 = i0 + 1
+        i0[i0 >= n] -= n
+        i1[i1 >= n] -= n
     else:
         inside = (f >= 0) & (f <= n - 1)
-        i0 = np.clip(np.floor(f).astype(np.int64), 0, max(n - 2, 0))
-        i1 = np.minimum(i0 + 1, n - 1)
-    w = f - np.floor(f)
+        np.clip(f, 0, n - 1.000001, out=f)  # bearings outside the field of view: masked below
+        i0 = f.astype(np.int64)
+        i1 = i0 + 1
+    w = f - i0
     a0, a1, b0, b1 = a[i0], a[i1], b[i0], b[i1]
-    with np.errstate(invalid="ignore"):  # inf - inf where a beam has no return; masked out below
-        smooth = (np.abs(a1 - a0) < informative_m) & (np.abs(b1 - b0) < informative_m)
-        r_static = a0 + w * (a1 - a0)
-        seen = b0 + w * (b1 - b0)
-        usable = inside & valid_a[i0] & valid_a[i1] & valid_b[i0] & valid_b[i1] & smooth
-        usable &= np.abs(r_moved - r_static) > informative_m
+    smooth = (np.abs(a1 - a0) < informative_m) & (np.abs(b1 - b0) < informative_m)
+    r_static = a0 + w * (a1 - a0)
+    seen = b0 + w * (b1 - b0)
+    usable = smooth & (np.abs(r_moved - r_static) > informative_m)
+    if not full_circle:
+        usable &= inside
     count = int(np.count_nonzero(usable))
     if count == 0:
         return 0, 0.0
