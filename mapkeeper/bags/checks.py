@@ -48,6 +48,7 @@ BEYOND_WARN_SHARE = 0.01  # share of readings beyond the header's range_max wort
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_TYPES = {TF_MESSAGE, "tf/msg/tfMessage"}  # the second: ROS 1 bags recorded before tf2
 STRING = "std_msgs/msg/String"
 BATTERY = "sensor_msgs/msg/BatteryState"
 PLUGGED_BATTERY_STATUS = {1, 4}  # POWER_SUPPLY_STATUS_CHARGING, POWER_SUPPLY_STATUS_FULL
@@ -332,8 +333,8 @@ class _Pass:
                 self.handlers[topic] = self._scan_handler(topic)
             elif msgtype == ODOMETRY:
                 self.handlers[topic] = self._odom_handler(topic)
-            elif msgtype == TF_MESSAGE and topic in ("/tf", "/tf_static"):
-                self.handlers[topic] = self._tf_handler(topic == "/tf_static")
+            elif msgtype in TF_TYPES and topic in ("/tf", "/tf_static"):
+                self.handlers[topic] = self._tf_handler(topic == "/tf_static", msgtype)
             elif msgtype == STRING and topic == settings.driver_topic:
                 self.handlers[topic] = self._driver_handler(topic)
             elif msgtype == BATTERY:
@@ -375,12 +376,12 @@ class _Pass:
         stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         return _cdr.Pose2D(stamp, m.header.frame_id, m.child_frame_id, p.x, p.y, yaw)
 
-    def _tf(self, raw: bytes) -> list[_cdr.TfEdge]:
-        edges = _cdr.read_tf(raw) if self.ros2 else None
+    def _tf(self, raw: bytes, msgtype: str) -> list[_cdr.TfEdge]:
+        edges = _cdr.read_tf(raw) if self.ros2 and msgtype == TF_MESSAGE else None
         if edges is not None:
             return edges
         out = []
-        for t in self.bag.deserialize(raw, TF_MESSAGE).transforms:
+        for t in self.bag.deserialize(raw, msgtype).transforms:
             tr, q = t.transform.translation, t.transform.rotation
             yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
             stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
@@ -427,12 +428,12 @@ class _Pass:
 
         return handle
 
-    def _tf_handler(self, static: bool) -> Callable[[int, bytes], None]:
+    def _tf_handler(self, static: bool, msgtype: str) -> Callable[[int, bytes], None]:
         links = self.links
         odom = self.s.odom_frame
 
         def handle(ns: int, raw: bytes) -> None:
-            for e in self._tf(raw):
+            for e in self._tf(raw, msgtype):
                 key = (e.parent, e.child)
                 link = links.get(key)
                 if link is None:

@@ -19,6 +19,7 @@ from mapkeeper.errors import BagError, UsageError
 __all__ = ["MapExport", "export_map", "parse_at"]
 
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+ABSOLUTE_AFTER_S = 1e9
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,8 @@ def export_map(
             raise BagError(f"{topic} is {info.msgtype}, not {OCCUPANCY_GRID}", path=bag_path)
         if not info.known:
             raise BagError(f"{topic}: type {info.msgtype} is unknown to this bag and the Humble typestore")
-        limit = None if at is None else bag.start_ns + round(at * 1e9)
+        # an --at beyond 1e9 s (2001) is an absolute bag time (epoch seconds), else seconds from the start
+        limit = None if at is None else round(at * 1e9) + (0 if at >= ABSOLUTE_AFTER_S else bag.start_ns)
         chosen: tuple[int, bytes] | None = None
         index = count = 0
         first_ns: int | None = None

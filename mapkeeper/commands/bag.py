@@ -113,7 +113,8 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument(
         "--at",
         default="last",
-        help="which map: 'last' (default), or the last one at or before TIME seconds from the bag start",
+        help="which map: 'last' (default), or the last one at or before TIME: seconds from the bag start, "
+        "or absolute bag time in epoch seconds (values from 1e9)",
     )
     p.add_argument("-o", "--output", type=Path, required=True, help="DIR/NAME: writes NAME.yaml and NAME.pgm")
     p.add_argument("--format", choices=["pgm", "png"], default="pgm", help="image format (default pgm)")

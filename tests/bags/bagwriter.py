@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -117,7 +117,6 @@ class Drive:
     battery_topic: str = "/battery_state"
     storage: Literal["sqlite3", "mcap"] = "sqlite3"
     compression: Literal["none", "file", "message"] = "none"
-    extra_topics: dict[str, str] = field(default_factory=dict)  # topic -> msgtype, one default message each
     seed: int = 7
 
 
@@ -211,8 +210,6 @@ def _messages(drive: Drive, room: Room) -> Iterator[tuple[str, int, Any]]:
     types = TS.types
 
     yield "/tf_static", 0, _tf([_transform(0, base_f, drive.static_child or drive.scan_frame, drive.lidar_mount)])
-    for topic, msgtype in drive.extra_topics.items():
-        yield topic, 0, types[msgtype]()
     for t, _prio, kind in events:
         ns = START_NS + int(t * 1e9)
         ox, oy, oyaw = sim.at(sim.odom, t)
@@ -325,7 +322,6 @@ def write_drive(path: Path, drive: Drive | None = None, room: Room | None = None
     msgtypes[drive.scan_topic] = "sensor_msgs/msg/LaserScan"
     msgtypes[drive.driver_topic] = "std_msgs/msg/String"
     msgtypes[drive.battery_topic] = "sensor_msgs/msg/BatteryState"
-    msgtypes.update(drive.extra_topics)
     with _open_writer(path, drive.storage, drive.compression) as writer:
         conns: dict[str, Any] = {}
         for topic, ns, msg in _messages(drive, room):

@@ -81,3 +81,17 @@ def test_map_errors_are_exit_2(tmp_path: Path) -> None:
     assert r.code == 2
     assert "folder does not exist" in r.err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_at_accepts_absolute_bag_time(tmp_path: Path) -> None:
+    data = np.zeros((2, 2), dtype=np.int8)
+    grids = [(START_NS + k * 10**9, occupancy_grid(data, 0.1, (float(k), 0.0, 0.0), START_NS)) for k in range(3)]
+    bag = write_map_bag(tmp_path / "bag", grids)
+    r = run_cli("bag", "map", bag, "--at", str(START_NS / 1e9 + 1.5), "-o", tmp_path / "m.yaml", "--json")
+    assert r.code == 0, r.err
+    assert json.loads(r.out)["index"] == 1
+    assert (tmp_path / "m.yaml").is_file()
+    assert (tmp_path / "m.pgm").is_file()
+    r = run_cli("bag", "map", bag, "--at", "later", "-o", tmp_path / "n")
+    assert r.code == 2
+    assert "--at 'later'" in r.err

@@ -88,3 +88,26 @@ def test_unknown_type_on_a_checked_topic_is_named(make_bag: MakeBag, tmp_path: P
     r = run_cli("bag", "check", bag)
     assert r.code == 2, r.err
     assert "/scan (acme_msgs/msg/Scan)" in r.err
+
+
+def test_without_rosbags_the_error_says_how_to_install(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from tests.helpers import REPO
+
+    code = (
+        "import sys; sys.modules['rosbags'] = None; from mapkeeper.cli import main; "
+        f"sys.exit(main(['bag', 'check', {str(tmp_path)!r}]))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=False)
+    assert r.returncode == 2
+    assert "pip install 'mapkeeper[bags]'" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_bag_without_a_verb_shows_help() -> None:
+    r = run_cli("bag")  # the exit code is cli.py's (argparse's --help), not this group's
+    assert "usage: mapkeeper bag" in r.out
+    assert "check" in r.out
+    assert "map" in r.out
