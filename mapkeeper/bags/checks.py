@@ -333,8 +333,9 @@ class _Pass:
                 self.handlers[topic] = self._scan_handler(topic)
             elif msgtype == ODOMETRY:
                 self.handlers[topic] = self._odom_handler(topic)
-            elif msgtype in TF_TYPES and topic in ("/tf", "/tf_static"):
-                self.handlers[topic] = self._tf_handler(topic == "/tf_static", msgtype)
+            elif msgtype in TF_TYPES and topic.rsplit("/", 1)[-1] in ("tf", "tf_static"):
+                # /tf, /tf_static, and namespaced ones (/robot1/tf) as multi-robot setups remap them
+                self.handlers[topic] = self._tf_handler(topic.endswith("tf_static"), msgtype)
             elif msgtype == STRING and topic == settings.driver_topic:
                 self.handlers[topic] = self._driver_handler(topic)
             elif msgtype == BATTERY:
