@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Pose2D", "ScanView", "TfEdge", "is_cdr_le", "read_odometry", "read_scan", "read_tf"]
+__all__ = ["Pose2D", "ScanView", "TfEdge", "is_cdr_le", "read_odometry", "read_scan", "read_tf", "yaw_of"]
 
 _U32 = struct.Struct("<I")
 _STAMP_LEN = struct.Struct("<iII")  # header.stamp.sec, .nanosec, frame_id length
@@ -67,7 +67,8 @@ def is_cdr_le(raw: bytes | memoryview) -> bool:
     return len(raw) >= 4 and raw[0] == 0 and raw[1] == 1
 
 
-def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Yaw (rotation about z) of a quaternion, radians."""
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
@@ -104,7 +105,7 @@ def read_odometry(raw: bytes) -> Pose2D | None:
     child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
     pos = _align(pos + 4 + clen, 8)
     x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
-    return Pose2D(stamp, frame, child, x, y, _yaw(qx, qy, qz, qw))
+    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw))
 
 
 def read_tf(raw: bytes) -> list[TfEdge] | None:
@@ -126,6 +127,5 @@ def read_tf(raw: bytes) -> list[TfEdge] | None:
         pos = 4 + ((pos + 4 + clen + 7 - 4) & ~7)
         x, y, _z, qx, qy, qz, qw = pose(raw, pos)
         pos += 56
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw))
+        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw_of(qx, qy, qz, qw)))
     return edges

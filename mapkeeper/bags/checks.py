@@ -373,9 +373,8 @@ class _Pass:
             return pose
         m = self.bag.deserialize(raw, ODOMETRY)
         p, q = m.pose.pose.position, m.pose.pose.orientation
-        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
         stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-        return _cdr.Pose2D(stamp, m.header.frame_id, m.child_frame_id, p.x, p.y, yaw)
+        return _cdr.Pose2D(stamp, m.header.frame_id, m.child_frame_id, p.x, p.y, _cdr.yaw_of(q.x, q.y, q.z, q.w))
 
     def _tf(self, raw: bytes, msgtype: str) -> list[_cdr.TfEdge]:
         edges = _cdr.read_tf(raw) if self.ros2 and msgtype == TF_MESSAGE else None
@@ -384,8 +383,8 @@ class _Pass:
         out = []
         for t in self.bag.deserialize(raw, msgtype).transforms:
             tr, q = t.transform.translation, t.transform.rotation
-            yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
             stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+            yaw = _cdr.yaw_of(q.x, q.y, q.z, q.w)
             out.append(_cdr.TfEdge(stamp, t.header.frame_id, t.child_frame_id, tr.x, tr.y, yaw))
         return out
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from mapkeeper.bags._cdr import yaw_of
 from mapkeeper.bags.reader import BagReader
 from mapkeeper.errors import BagError, UsageError
 
@@ -126,7 +127,7 @@ def export_map(
     if width <= 0 or height <= 0 or data.size != width * height:
         raise BagError(f"{topic}: grid data has {data.size} cells, info says {width} x {height}", path=bag_path)
     o, q = msg.info.origin.position, msg.info.origin.orientation
-    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    yaw = yaw_of(q.x, q.y, q.z, q.w)
     grid = OccupancyMap(
         data=data.reshape(height, width), resolution=_float32_value(msg.info.resolution), origin=(o.x, o.y, yaw)
     )
