@@ -86,17 +86,23 @@ class BagReader:
         return reader
 
     def _storage_files_unmatched(self) -> list[Path] | None:
-        """The storage files to read directly when rosbags would silently drop their messages."""
-        dir_reader = getattr(getattr(self._reader.readers[0], "storage", None), "storages", None)
-        meta = getattr(self._reader.readers[0], "storage", None)
-        if dir_reader is None or meta is None:
+        """The storage files to read directly when rosbags would silently drop their messages.
+
+        rosbags pairs each storage file's topics with metadata.yaml's by topic, type and offered
+        QoS; old sqlite3 bags (rosbag2's talker) store a QoS text that differs from the YAML's, so
+        no pair matches and the bag reads as empty. This looks at rosbags' directory reader
+        (``Reader.storage``: ``connections`` from the YAML, ``storages`` the opened files).
+        """
+        directory = getattr(self._reader.readers[0], "storage", None)
+        storages = getattr(directory, "storages", None)
+        if directory is None or storages is None:
             return None
         files: list[Path] = []
         lost = False
-        for storage in dir_reader:
+        for storage in storages:
             files.append(Path(storage.path))
             for sc in storage.connections:
-                same = [c for c in meta.connections if c.topic == sc.topic and c.msgtype == sc.msgtype]
+                same = [c for c in directory.connections if c.topic == sc.topic and c.msgtype == sc.msgtype]
                 if sc.msgcount and same and not any(c.ext == sc.ext for c in same):
                     lost = True
         if not lost:
