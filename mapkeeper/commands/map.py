@@ -12,7 +12,7 @@ __all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register `map info` and `map convert`."""
+    """Register `map info`, `map show` and `map convert`."""
     p = sub.add_parser("map", help="map files (YAML + image) exactly as Nav2 reads them")
     verbs = p.add_subparsers(dest="verb", metavar="VERB")
 
@@ -20,6 +20,22 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     info.add_argument("map", type=Path, metavar="MAP.yaml")
     add_json(info)
     info.set_defaults(handler=_info)
+
+    show = verbs.add_parser("show", help="draw the map as a PNG (keepout overlay, poses, scale bar)")
+    show.add_argument("map", type=Path, metavar="MAP.yaml")
+    show.add_argument("--keepout", type=Path, metavar="MASK.yaml", help="overlay this keepout mask in red")
+    show.add_argument(
+        "--pose",
+        nargs=3,
+        type=float,
+        action="append",
+        default=[],
+        metavar=("X", "Y", "YAW"),
+        help="draw a pose arrow (map frame, metres and radians); repeatable",
+    )
+    show.add_argument("--max-size", type=int, default=1600, help="longest side of the picture in pixels")
+    show.add_argument("-o", "--output", type=Path, required=True, metavar="PNG")
+    show.set_defaults(handler=_show)
 
     conv = verbs.add_parser("convert", help="load a map as Nav2 does and save it as map_saver would")
     conv.add_argument("map", type=Path, metavar="MAP.yaml")
@@ -78,6 +94,19 @@ def _info(args: argparse.Namespace) -> int:
         )
     for w in warnings:
         printer.warn(w)
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.maps import load_map
+    from mapkeeper.maps.preview import render_map_png
+
+    m = load_map(args.map)
+    mask = load_map(args.keepout) if args.keepout is not None else None
+    poses = [(float(x), float(y), float(t)) for x, y, t in args.pose]
+    size = render_map_png(m, args.output, mask=mask, poses=poses, max_size=args.max_size)
+    printer.line(f"wrote {args.output} ({size[0]}x{size[1]} px)")
     return 0
 
 
