@@ -50,6 +50,9 @@ class Raster:
     alpha: np.ndarray | None
     maxval: int
     kind: str  # human description, e.g. "PGM P5 8-bit gray"
+    # The samples of an 8-bit gray image as one contiguous buffer (image order), so that a
+    # 256-entry table can be applied with bytes.translate: one C pass, no index arrays.
+    buffer: bytes | bytearray | None = None
 
     @property
     def height(self) -> int:
@@ -91,11 +94,48 @@ def read_raster(path: Path) -> Raster:
         raise MapFileError(f"cannot read image file: {exc.strerror or exc}", path=path) from None
     if len(head) == 2 and head[0:1] == b"P" and head[1:2] in b"2356":
         try:
-            buf = Path(path).read_bytes()
+            return _read_pnm(Path(path))
         except OSError as exc:
             raise MapFileError(f"cannot read image file: {exc.strerror or exc}", path=path) from None
-        return _parse_pnm(buf, path)
     return _read_pillow(path)
+
+
+_HEADER_READ = 65536  # comment lines longer than this in a PNM header are not supported
+
+
+def _read_pnm(path: Path) -> Raster:
+    """8-bit P5 straight into one buffer (header parsed from the first bytes); the rest via _parse_pnm."""
+    with path.open("rb") as f:
+        head = f.read(_HEADER_READ)
+        m = _PNM_HEADER.match(head)
+        if m is None or m.group(1) != b"5" or int(m.group(4)) > 255:
+            return _parse_pnm(head + f.read(), path)
+        width, height = int(m.group(2)), int(m.group(3))
+        if width <= 0 or height <= 0 or int(m.group(4)) < 1:
+            return _parse_pnm(head, path)
+        need = width * height
+        buf = bytearray(need)
+        view = memoryview(buf)
+        start = m.end()
+        have = min(need, len(head) - start)
+        view[:have] = head[start : start + have]
+        while have < need:
+            got = f.readinto(view[have:])
+            if not got:
+                break
+            have += got
+    if have < need:
+        raise MapFileError(
+            f"truncated P5 image: header says {width}x{height} ({need} bytes of pixels) "
+            f"but only {have} bytes follow the header",
+            path=path,
+        )
+    maxval = int(m.group(4))
+    samples = np.frombuffer(buf, dtype=np.uint8).reshape(height, width)
+    if maxval != 255 and int(samples.max()) > maxval:
+        raise MapFileError(f"P5 image has a sample above its maxval {maxval}", path=path)
+    note = "" if maxval == 255 else f" maxval {maxval}"
+    return Raster(samples, None, maxval, f"PGM P5 8-bit gray{note}", buf)
 
 
 def _parse_pnm(buf: bytes, path: Path) -> Raster:
@@ -182,7 +222,9 @@ def _from_pillow(im: object, path: Path) -> Raster:
     if mode == "1":
         return Raster(np.asarray(im.convert("L")), None, 255, f"{fmt} bilevel")
     if mode == "L" and not has_trns:
-        return Raster(np.asarray(im), None, 255, f"{fmt} 8-bit gray")
+        data = im.tobytes()
+        gray = np.frombuffer(data, dtype=np.uint8).reshape(im.size[1], im.size[0])
+        return Raster(gray, None, 255, f"{fmt} 8-bit gray", data)
     if mode == "L":
         gray = np.asarray(im)
         alpha = np.where(gray == int(im.info["transparency"]), 0, 255).astype(np.uint8)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -78,6 +78,8 @@ class OccupancyMap:
     """An occupancy grid exactly as map_server publishes it.
 
     ``data`` is int8 (height, width) with ROW 0 = BOTTOM image row; 0..100 occupancy, -1 unknown.
+    Loaded maps hold it as a flipped view of the image-order cells (negative row stride, no copy);
+    treat it as read-only and use ``np.ascontiguousarray`` where a C-order buffer is needed.
     ``origin`` is (x, y, yaw) of cell (0, 0)'s lower-left corner in the map frame. The other
     fields say where the map came from; a map built in memory (from /map) leaves them default.
     ``pixels`` is the image's 8-bit grey level in IMAGE order (row 0 = top): the samples
@@ -98,7 +100,6 @@ class OccupancyMap:
     has_alpha: bool = False
     unknown_keys: tuple[str, ...] = ()
     origin_text: tuple[str, str, str] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def width(self) -> int:
@@ -186,7 +187,8 @@ def read_map_yaml(yaml_path: Path | str) -> MapYaml:
     except (OSError, UnicodeDecodeError) as exc:
         raise MapFileError(f"cannot read map YAML: {exc}", path=path) from None
     try:
-        doc = yaml.load(text, Loader=yaml.BaseLoader)
+        # BaseLoader builds only str/list/dict (yaml-cpp's view); libyaml's C version when present
+        doc = yaml.load(text, Loader=getattr(yaml, "CBaseLoader", yaml.BaseLoader))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -300,6 +302,12 @@ def cells_from_raster(
         return _cells_from_qsum(qsum, n, mode=mode, negate=negate, occ_t=occupied_thresh, free_t=free_thresh)
 
     color, alpha = raster.color, raster.alpha
+    if raster.buffer is not None and alpha is None and raster.maxval <= 255:
+        lut = np.full(256, -1, dtype=np.int8)
+        lut[: raster.maxval + 1] = rule(3 * qlut)
+        table = lut.view(np.uint8).tobytes()
+        out = raster.buffer.translate(table)
+        return np.frombuffer(out, dtype=np.int8).reshape(color.shape)
     if raster.is_gray and not with_alpha:
         cells = np.asarray(rule(3 * qlut)[color])
     elif raster.is_gray and alpha is not None and raster.maxval <= 255:
@@ -339,7 +347,7 @@ def load_map(yaml_path: Path | str) -> OccupancyMap:
     meta = read_map_yaml(yaml_path)
     raster = read_raster(meta.image)
     cells = cells_from_raster(raster, meta.mode, meta.negate, meta.occupied_thresh, meta.free_thresh)
-    data = np.ascontiguousarray(cells[::-1])
+    data = cells[::-1]  # a flipped view: grid row 0 = bottom image row, no copy
     return OccupancyMap(
         data=data,
         resolution=meta.resolution,
@@ -429,12 +437,13 @@ def encode_image(
         # ColorGray((100 - c) / 100): Quantum = trunc(x * 65535); 8-bit sample = Quantum / 257.
         q = np.trunc((100.0 - c.astype(np.float64)) / 100.0 * 65535.0).astype(np.int64)
         lut = np.where(unknown, int(np.trunc(0.5 * 65535.0)) // 257, q // 257)
-        alpha = np.where(unknown, 0, 255).astype(np.uint8)[cells.astype(np.int16) + 128]
+        alpha = np.asarray(np.where((cells < 0) | (cells > 100), 0, 255).astype(np.uint8))
     else:
         q = np.trunc(c.astype(np.float64) / 255.0 * 65535.0).astype(np.int64)
         lut = np.where(unknown, 255, q // 257)
-    gray = lut.astype(np.uint8)[cells.astype(np.int16) + 128]
-    h, w = gray.shape
+    table = np.roll(lut.astype(np.uint8), -128).tobytes()  # index = cell as an unsigned byte
+    h, w = cells.shape
+    gray = np.frombuffer(np.ascontiguousarray(cells).tobytes().translate(table), dtype=np.uint8).reshape(h, w)
     if image_format == "pgm":
         header = b"P5\n%d %d\n255\n" % (w, h)
         buf = bytearray(len(header) + w * h)

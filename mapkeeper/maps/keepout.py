@@ -124,7 +124,13 @@ def flood_fill(free: np.ndarray, seed: tuple[int, int], connectivity: int = 4) -
     """The connected component of ``free`` that holds ``seed`` (bool array, same shape)."""
     from scipy import ndimage
 
-    labels, _ = ndimage.label(free, structure=_structure(connectivity))
+    structure = _structure(connectivity)
+    try:
+        # 2-byte labels keep the peak at about 4 bytes per cell; more than 65535 free
+        # components (a very speckled map) needs 4-byte labels.
+        labels, _ = ndimage.label(free, structure=structure, output=np.uint16)
+    except RuntimeError:
+        labels, _ = ndimage.label(free, structure=structure, output=np.int32)
     target = labels[seed]
     if target == 0:
         return np.zeros(free.shape, dtype=bool)

@@ -51,16 +51,16 @@ class MapStats:
 
 def map_stats(m: OccupancyMap) -> MapStats:
     """Free / occupied / unknown counts, size in cells and metres, histogram of the image."""
-    counts = np.bincount((m.data.astype(np.int16) + 128).ravel(), minlength=256)
-    free = int(counts[128])
-    occupied = int(counts[228])
-    unknown = int(counts[127])
-    partial = int(counts[129:228].sum())
+    d = m.data
+    free = int(np.count_nonzero(d == 0))
+    occupied = int(np.count_nonzero(d == 100))
+    unknown = int(np.count_nonzero(d == -1))
+    partial = d.size - free - occupied - unknown - int(np.count_nonzero((d < -1) | (d > 100)))
     top: list[tuple[int, int]] = []
     pmin = pmax = None
     nvals = 0
     if m.pixels is not None:
-        hist = np.bincount(m.pixels.ravel(), minlength=256)
+        hist = _histogram(m.pixels)
         nz = np.flatnonzero(hist)
         nvals = int(nz.size)
         if nz.size:
@@ -85,6 +85,15 @@ def map_stats(m: OccupancyMap) -> MapStats:
         pixel_min=pmin,
         pixel_max=pmax,
     )
+
+
+def _histogram(pixels: np.ndarray) -> np.ndarray:
+    """256-bin histogram of uint8 pixels (Pillow's C histogram; numpy's bincount would widen to int64)."""
+    from PIL import Image
+
+    h, w = pixels.shape
+    img = Image.frombuffer("L", (w, h), np.ascontiguousarray(pixels), "raw", "L", 0, 1)
+    return np.asarray(img.histogram(), dtype=np.int64)
 
 
 def _metres(v: float) -> str:

@@ -355,3 +355,14 @@ def test_real_mask_on_a_foreign_map_is_refused() -> None:
     mk = load_map(shared_path("data/maps/tutorials_keepout_mask.yaml"))  # 38 x 42 at 0.1 m
     mp = load_map(shared_path("data/maps/turtlebot3nav2_humble_map.yaml"))
     assert check_mask(mk, mp) == ["resolution 0.1 differs from the map's 0.05"]
+
+
+def test_fill_with_more_components_than_uint16_labels() -> None:
+    from mapkeeper.maps.keepout import flood_fill
+
+    free = np.zeros((600, 600), bool)
+    free[::2, ::2] = True  # 90000 one-cell components
+    free[0, :] = True  # ... and one long row joining the top ones
+    allowed = flood_fill(free, (0, 5))
+    assert int(allowed.sum()) == 600
+    assert int(flood_fill(free, (10, 10)).sum()) == 1
