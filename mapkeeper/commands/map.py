@@ -31,7 +31,8 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         action="append",
         default=[],
         metavar=("X", "Y", "YAW"),
-        help="draw a pose arrow (map frame, metres and radians); repeatable",
+        help="draw a pose arrow (map frame, metres and radians); repeatable: the first is drawn as home (green), "
+        "the others as robot poses (blue)",
     )
     show.add_argument("--max-size", type=int, default=1600, help="longest side of the picture in pixels")
     show.add_argument("-o", "--output", type=Path, required=True, metavar="PNG")

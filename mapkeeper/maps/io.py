@@ -31,6 +31,8 @@ from mapkeeper.maps.images import QUANTUM_MAX, Raster, read_raster, scale_to_qua
 
 __all__ = [
     "KNOWN_KEYS",
+    "LoadStatus",
+    "MapLoadError",
     "MapMode",
     "MapYaml",
     "OccupancyMap",
@@ -43,6 +45,7 @@ __all__ = [
 ]
 
 MapMode = Literal["trinary", "scale", "raw"]
+LoadStatus = Literal["MAP_DOES_NOT_EXIST", "INVALID_MAP_METADATA", "INVALID_MAP_DATA"]
 KNOWN_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
 
 # yaml-cpp's convert<double>: a decimal number (stream extraction consuming the whole scalar) or
@@ -133,6 +136,16 @@ class OccupancyMap:
             self.origin[0] + (col + 0.5) * self.resolution,
             self.origin[1] + (row + 0.5) * self.resolution,
         )
+
+
+class MapLoadError(MapFileError):
+    """A map that map_server would refuse, with the LOAD_MAP_STATUS ``loadMapFromYaml`` returns for it."""
+
+    def __init__(
+        self, message: str, *, status: LoadStatus, path: Path | str | None = None, line: int | None = None
+    ) -> None:
+        self.status: LoadStatus = status
+        super().__init__(message, path=path, line=line)
 
 
 def _err(path: Path, key: str, reason: str) -> MapFileError:
@@ -342,10 +355,19 @@ def _gray8(raster: Raster) -> np.ndarray:
 def load_map(yaml_path: Path | str) -> OccupancyMap:
     """Load a map_server map (YAML + image) exactly as nav2_map_server humble does.
 
-    Raises MapFileError naming the file, the key and the reason (exit code 2 at the CLI).
+    Raises MapLoadError (a MapFileError) naming the file, the key and the reason, with the status
+    Nav2's ``loadMapFromYaml`` returns for the same input (exit code 2 at the CLI).
     """
-    meta = read_map_yaml(yaml_path)
-    raster = read_raster(meta.image)
+    if str(yaml_path) == "":
+        raise MapLoadError("map YAML file name is empty", status="MAP_DOES_NOT_EXIST")
+    try:
+        meta = read_map_yaml(yaml_path)
+    except MapFileError as exc:
+        raise MapLoadError(exc.message, path=exc.path, line=exc.line, status="INVALID_MAP_METADATA") from None
+    try:
+        raster = read_raster(meta.image)
+    except MapFileError as exc:
+        raise MapLoadError(exc.message, path=exc.path, line=exc.line, status="INVALID_MAP_DATA") from None
     cells = cells_from_raster(raster, meta.mode, meta.negate, meta.occupied_thresh, meta.free_thresh)
     data = cells[::-1]  # a flipped view: grid row 0 = bottom image row, no copy
     return OccupancyMap(

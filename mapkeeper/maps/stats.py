@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mapkeeper.maps.io import OccupancyMap
+from mapkeeper.maps.io import OccupancyMap, _cells_from_qsum
 
 __all__ = ["MapStats", "format_summary", "map_stats", "map_warnings"]
 
@@ -120,13 +120,25 @@ def format_summary(s: MapStats) -> str:
 def map_warnings(m: OccupancyMap) -> list[str]:
     """What a map's YAML and image hide: 205 read as free, origin precision, yaw, unknown keys."""
     out: list[str] = []
-    if m.pixels is not None and m.mode == "trinary" and not m.has_alpha:
+    if m.pixels is not None and m.mode == "trinary" and not m.has_alpha:  # scale greys are meant as costs
         n205 = int(np.count_nonzero(m.pixels == 205))
-        occ205 = UNKNOWN_205_OCC if not m.negate else 205.0 / 255.0
-        if n205 and occ205 < m.free_thresh:
+        # what map_server makes of map_saver's 'unknown' grey under this YAML (gray image: R = G = B)
+        cell = int(
+            _cells_from_qsum(
+                np.array([3 * 205 * 257]),
+                3,
+                mode=m.mode,
+                negate=m.negate,
+                occ_t=m.occupied_thresh,
+                free_t=m.free_thresh,
+            )[0]
+        )
+        if n205 and cell != -1:
+            as_what = {0: "FREE", 100: "OCCUPIED"}.get(cell, f"cost {cell}")
             out.append(
-                f"{n205} pixels of 205 (map_saver's 'unknown') read as FREE under this YAML: "
-                f"free_thresh {m.free_thresh:g} > {UNKNOWN_205_OCC:.3f}; set free_thresh: 0.196 to keep them unknown"
+                f"{n205} pixels of 205 (map_saver's 'unknown') read as {as_what} under this YAML "
+                f"(occ {UNKNOWN_205_OCC:.3f}, free_thresh {m.free_thresh:g}, negate {int(m.negate)}); "
+                "free_thresh: 0.196 with negate: 0 keeps them unknown"
             )
     if m.origin_text is not None:
         for axis, text, value in zip("xy", m.origin_text[:2], m.origin[:2], strict=True):

@@ -11,7 +11,7 @@ from PIL import Image
 
 from mapkeeper.errors import MapFileError
 from mapkeeper.maps import OccupancyMap, load_map, map_stats, save_map
-from mapkeeper.maps.io import read_map_yaml
+from mapkeeper.maps.io import MapLoadError, read_map_yaml
 from tests.helpers import SHARED, build_file_tree, run_cli, shared_path
 from tests.maps.nav2_restated import grid_from_pillow, grid_from_values
 
@@ -91,10 +91,15 @@ def test_against_plain_restatement(tmp_path: Path, image: str, mode: str) -> Non
 
 
 def test_invalid_cases_fail_like_nav2(tmp_path: Path) -> None:
-    with pytest.raises(MapFileError, match="image file does not exist"):
+    with pytest.raises(MapLoadError, match="image file does not exist") as info:
         load_map(shared_path(f"{REF}/invalid_image.yaml"))
-    with pytest.raises(MapFileError, match="empty"):
+    assert info.value.status == "INVALID_MAP_DATA"
+    with pytest.raises(MapLoadError, match="empty") as info:
         load_map("")
+    assert info.value.status == "MAP_DOES_NOT_EXIST"
+    with pytest.raises(MapLoadError, match="does not exist") as info:
+        load_map(tmp_path / "foo.yaml")
+    assert info.value.status == "INVALID_MAP_METADATA"
     with pytest.raises(MapFileError, match="folder"):
         load_map(tmp_path)
     with pytest.raises(MapFileError, match="does not exist"):
@@ -192,6 +197,8 @@ def test_every_grey_level_every_format(tmp_path: Path, mode: str, negate: int) -
             16, 16, np.minimum(gray.astype(np.int64) * 257 + 3, 65535).astype(">u2").tobytes(), maxval=65535
         ),
         "p5_100.pgm": _pgm(16, 16, (gray % 101).tobytes(), maxval=100),
+        "p6.ppm": b"P6\n# GIMP\n16 16\n255\n" + rgb.tobytes(),
+        "p3.ppm": b"P3\n16 16\n255\n" + " ".join(str(v) for v in rgb.ravel().tolist()).encode() + b"\n",
     }
     build_file_tree(tmp_path, files)
     Image.fromarray(gray, "L").save(tmp_path / "g.png")
@@ -200,19 +207,26 @@ def test_every_grey_level_every_format(tmp_path: Path, mode: str, negate: int) -
     Image.fromarray(np.dstack([rgb, alpha]), "RGBA").save(tmp_path / "rgba.png")
     Image.fromarray(rgb, "RGB").quantize(64).save(tmp_path / "pal.png")
     Image.fromarray(rgb, "RGB").save(tmp_path / "rgb.bmp")
+    Image.fromarray(wide.astype(np.uint16)).save(tmp_path / "g16.png")
     occ_t, free_t = 0.65, 0.196
-    for name in ["p5.pgm", "p2.pgm", "g.png", "la.png", "rgb.png", "rgba.png", "pal.png", "rgb.bmp"]:
+    # PNG / BMP: the re-statement reads them pixel by pixel with Pillow
+    for name in ["g.png", "la.png", "rgb.png", "rgba.png", "pal.png", "rgb.bmp"]:
         (tmp_path / f"{name}.yaml").write_text(_map_yaml(name, mode, free_t, negate))
         got = load_map(tmp_path / f"{name}.yaml").data.tolist()
         assert got == grid_from_pillow(str(tmp_path / name), mode, bool(negate), occ_t, free_t), name
+    # PNM and 16-bit: from the samples written (Pillow 9.0 of Ubuntu 22.04 cannot read plain PGM)
     for name, vals, maxval in [
         ("p5_16.pgm", wide, 65535),
         ("p5_100.pgm", gray.astype(np.int64) % 101, 100),
+        ("g16.png", wide, 65535),
+        ("p5.pgm", gray.astype(np.int64), 255),
+        ("p2.pgm", gray.astype(np.int64), 255),
+        ("p6.ppm", rgb.astype(np.int64), 255),
+        ("p3.ppm", rgb.astype(np.int64), 255),
     ]:
         (tmp_path / f"{name}.yaml").write_text(_map_yaml(name, mode, free_t, negate))
-        expected = grid_from_values(
-            [[[v] for v in row] for row in vals.tolist()], maxval, None, mode, bool(negate), occ_t, free_t
-        )
+        samples = [[[v] for v in row] for row in vals.tolist()] if vals.ndim == 2 else vals.tolist()
+        expected = grid_from_values(samples, maxval, None, mode, bool(negate), occ_t, free_t)
         assert load_map(tmp_path / f"{name}.yaml").data.tolist() == expected, name
 
 
