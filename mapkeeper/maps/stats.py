@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mapkeeper.maps.io import OccupancyMap
+from mapkeeper.maps.io import OccupancyMap, _cells_from_qsum
 
 __all__ = ["MapStats", "format_summary", "map_stats", "map_warnings"]
 
@@ -51,16 +51,16 @@ class MapStats:
 
 def map_stats(m: OccupancyMap) -> MapStats:
     """Free / occupied / unknown counts, size in cells and metres, histogram of the image."""
-    counts = np.bincount((m.data.astype(np.int16) + 128).ravel(), minlength=256)
-    free = int(counts[128])
-    occupied = int(counts[228])
-    unknown = int(counts[127])
-    partial = int(counts[129:228].sum())
+    d = m.data
+    free = int(np.count_nonzero(d == 0))
+    occupied = int(np.count_nonzero(d == 100))
+    unknown = int(np.count_nonzero(d == -1))
+    partial = d.size - free - occupied - unknown - int(np.count_nonzero((d < -1) | (d > 100)))
     top: list[tuple[int, int]] = []
     pmin = pmax = None
     nvals = 0
     if m.pixels is not None:
-        hist = np.bincount(m.pixels.ravel(), minlength=256)
+        hist = _histogram(m.pixels)
         nz = np.flatnonzero(hist)
         nvals = int(nz.size)
         if nz.size:
@@ -87,6 +87,15 @@ def map_stats(m: OccupancyMap) -> MapStats:
     )
 
 
+def _histogram(pixels: np.ndarray) -> np.ndarray:
+    """256-bin histogram of uint8 pixels (Pillow's C histogram; numpy's bincount would widen to int64)."""
+    from PIL import Image
+
+    h, w = pixels.shape
+    img = Image.frombuffer("L", (w, h), np.ascontiguousarray(pixels), "raw", "L", 0, 1)
+    return np.asarray(img.histogram(), dtype=np.int64)
+
+
 def _metres(v: float) -> str:
     s = f"{v:.2f}".rstrip("0")
     return s + "0" if s.endswith(".") else s
@@ -111,13 +120,25 @@ def format_summary(s: MapStats) -> str:
 def map_warnings(m: OccupancyMap) -> list[str]:
     """What a map's YAML and image hide: 205 read as free, origin precision, yaw, unknown keys."""
     out: list[str] = []
-    if m.pixels is not None and m.mode == "trinary" and not m.has_alpha:
+    if m.pixels is not None and m.mode == "trinary" and not m.has_alpha:  # scale greys are meant as costs
         n205 = int(np.count_nonzero(m.pixels == 205))
-        occ205 = UNKNOWN_205_OCC if not m.negate else 205.0 / 255.0
-        if n205 and occ205 < m.free_thresh:
+        # what map_server makes of map_saver's 'unknown' grey under this YAML (gray image: R = G = B)
+        cell = int(
+            _cells_from_qsum(
+                np.array([3 * 205 * 257]),
+                3,
+                mode=m.mode,
+                negate=m.negate,
+                occ_t=m.occupied_thresh,
+                free_t=m.free_thresh,
+            )[0]
+        )
+        if n205 and cell != -1:
+            as_what = {0: "FREE", 100: "OCCUPIED"}.get(cell, f"cost {cell}")
             out.append(
-                f"{n205} pixels of 205 (map_saver's 'unknown') read as FREE under this YAML: "
-                f"free_thresh {m.free_thresh:g} > {UNKNOWN_205_OCC:.3f}; set free_thresh: 0.196 to keep them unknown"
+                f"{n205} pixels of 205 (map_saver's 'unknown') read as {as_what} under this YAML "
+                f"(occ {UNKNOWN_205_OCC:.3f}, free_thresh {m.free_thresh:g}, negate {int(m.negate)}); "
+                "free_thresh: 0.196 with negate: 0 keeps them unknown"
             )
     if m.origin_text is not None:
         for axis, text, value in zip("xy", m.origin_text[:2], m.origin[:2], strict=True):
