@@ -111,3 +111,20 @@ def test_bag_without_a_verb_shows_help() -> None:
     assert "usage: mapkeeper bag" in r.out
     assert "check" in r.out
     assert "map" in r.out
+
+
+def test_truncated_bags_are_exit_2(tmp_path: Path) -> None:
+    src = shared_path("data/bags/comprobo22_macfirst_floor_take_2")
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    shutil.copy(src / "metadata.yaml", bag / "metadata.yaml")
+    db = "macfirst_floor_take_2_0.db3"
+    (bag / db).write_bytes((src / db).read_bytes()[:1_000_000])
+    mcap = tmp_path / "map.mcap"
+    mcap.write_bytes((shared_path("data/bags/derived_ir2121_slam_toolbox_map_topic") / "bag.mcap").read_bytes()[:3000])
+    for args in (("bag", "check", bag), ("bag", "map", mcap, "-o", tmp_path / "m")):
+        r = run_cli(*args)
+        assert r.code == 2
+        assert "cannot read this bag" in r.err
+        assert "Traceback" not in r.err
+    assert not (tmp_path / "m.yaml").exists()
