@@ -107,10 +107,11 @@ def test_without_rosbags_the_error_says_how_to_install(tmp_path: Path) -> None:
 
 
 def test_bag_without_a_verb_shows_help() -> None:
-    r = run_cli("bag")  # the exit code is cli.py's (argparse's --help), not this group's
-    assert "usage: mapkeeper bag" in r.out
-    assert "check" in r.out
-    assert "map" in r.out
+    r = run_cli("bag")
+    assert r.code == 2
+    assert "usage: mapkeeper bag" in r.err
+    assert "check" in r.err
+    assert "map" in r.err
 
 
 def test_truncated_bags_are_exit_2(tmp_path: Path) -> None:
