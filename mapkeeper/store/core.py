@@ -201,7 +201,31 @@ class MapStore:
                 d.mkdir(parents=True, exist_ok=True)
             if self._txn is None:
                 self._recover()
-            yield
+            try:
+                yield
+            finally:
+                self._fix_owner()
+
+    def _fix_owner(self) -> None:
+        """Run as root (a playbook, `sudo mapkeeper maps restore`), hand what was made to the folder's owner.
+
+        Otherwise the supervisor, running as the robot's user, could not rotate or tidy root-owned
+        versions later.
+        """
+        if os.geteuid() != 0:
+            return
+        st = self.root.stat()
+        if st.st_uid == 0:
+            return
+        paths: list[Path] = [self.root / n for n in (*self.graph_names, *self.live_names)]
+        for top in (self.meta, self.history_dir):
+            paths.append(top)
+            for dirpath, dirnames, filenames in os.walk(top):
+                paths.extend(Path(dirpath) / n for n in (*dirnames, *filenames))
+        for p in paths:
+            with contextlib.suppress(FileNotFoundError):
+                if p.lstat().st_uid != st.st_uid:
+                    os.lchown(p, st.st_uid, st.st_gid)
 
     # -------------------------------------------------------------- reading
     def _current_stamp(self) -> str | None:
@@ -330,7 +354,12 @@ class MapStore:
         if ident is None:
             raise StoreError("no kept map yet, so no identity to stamp: install the first map first", path=path)
         doc = {"map_identity": ident, "file": path.name, "stamped": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ")}
-        atomic_write_text(self.identity_file(path), json.dumps(doc, indent=2) + "\n")
+        sidecar = self.identity_file(path)
+        atomic_write_text(sidecar, json.dumps(doc, indent=2) + "\n")
+        with contextlib.suppress(OSError):
+            owner = path.stat()
+            if os.geteuid() == 0 and sidecar.stat().st_uid != owner.st_uid:
+                os.chown(sidecar, owner.st_uid, owner.st_gid)
         return ident
 
     def check_identity(self, path: Path) -> str:
@@ -496,6 +525,8 @@ class MapStore:
             self.warnings.append(
                 f"kept {stamp}, but tidying up failed (the next save retries): {os_error_message(exc)}"
             )
+        with contextlib.suppress(OSError):
+            self._fix_owner()
         return version, removed
 
     def _sync_links(self, version: Version) -> list[str]:

@@ -288,3 +288,18 @@ def test_legacy_kept_files_are_adopted(tmp_path: Path) -> None:
     assert "room_live.png" in adopted.files and v.identity == adopted.identity
     assert not os.path.lexists(tmp_path / "room_live.png")  # the new save has a PGM image only
     assert s.verify() == []
+
+
+def test_root_hands_what_it_made_to_the_folder_owner(tmp_path: Path) -> None:
+    from tests.helpers import need_root
+
+    need_root()
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    write_first_map(maps)
+    os.chown(maps, 65534, 65534)  # the robot's user owns the maps folder; a playbook runs as root
+    s = make_store(maps)
+    s.install_first(ORIGINAL)
+    save(s, graph=40_300, seed=4)
+    made = [p for top in (s.meta, s.history_dir) for p in top.rglob("*")] + [maps / "room.posegraph"]
+    assert made and all(p.lstat().st_uid == 65534 for p in made), [p for p in made if p.lstat().st_uid != 65534]
