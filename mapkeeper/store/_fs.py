@@ -13,9 +13,9 @@ import hashlib
 import json
 import mmap
 import os
-import threading
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -62,62 +62,52 @@ def hash_file(path: Path, *, fsync: bool = False) -> tuple[str, int]:
 
 
 class Digests:
-    """sha256 + size of files computed in one thread while others fsync them.
+    """sha256 + size of files, hashed by the caller while one background thread fsyncs them.
 
-    Hashing and fsync release the GIL, so a save pays about max(hash, flush) instead of their
-    sum, and the caller can check the image meanwhile. One fsync thread per file lets the
-    filesystem journal group the flushes into one commit. :meth:`result` waits, re-raises the
-    first error, and returns only digests of files still unchanged (same inode and mtime).
+    Created as soon as the staged files are known, so the flush to disk runs while the caller
+    checks the image and then hashes (fsync and hashlib both release the GIL): a save pays about
+    max(hash, flush) instead of their sum. One thread only: starting more costs more than it
+    saves under the GIL's 5 ms switch interval. :meth:`result` hashes, waits for the flush and
+    re-raises its first error.
     """
 
-    def __init__(self, paths: list[Path]) -> None:
+    def __init__(self, paths: list[Path], pool: ThreadPoolExecutor) -> None:
         self.paths = list(paths)
-        self._digests: dict[Path, tuple[str, int]] = {}
-        self._stats: dict[Path, tuple[int, int]] = {}
         self._errors: list[OSError] = []
-        self._threads = [threading.Thread(target=self._hash, name="mapkeeper-hash")]
-        self._threads += [threading.Thread(target=self._flush, args=(p,), name="mapkeeper-fsync") for p in paths]
-        for t in self._threads:
-            t.start()
+        self._flusher = pool.submit(self._flush)
 
-    def _hash(self) -> None:
-        try:
-            for p in self.paths:
-                st = p.stat()
-                self._digests[p] = hash_file(p)
-                self._stats[p] = (st.st_ino, st.st_mtime_ns)
-        except OSError as exc:
-            self._errors.append(exc)
-
-    def _flush(self, p: Path) -> None:
-        try:
-            fd = os.open(p, os.O_RDONLY)
+    def _flush(self) -> None:
+        for p in self.paths:
             try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-        except OSError as exc:
-            self._errors.append(exc)
+                fd = os.open(p, os.O_RDONLY)
+                try:
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+            except OSError as exc:
+                self._errors.append(exc)
+
+    def wait(self) -> None:
+        """Only wait for the flush (a refused save needs no digests)."""
+        self._flusher.result()
 
     def result(self) -> dict[Path, tuple[str, int]]:
-        """Wait for the threads; the digests by path of the files that did not change since."""
-        for t in self._threads:
-            t.join()
+        """Hash every file that still exists; wait for the flush; the digests by path."""
+        digests: dict[Path, tuple[str, int]] = {}
+        try:
+            for p in self.paths:
+                with contextlib.suppress(FileNotFoundError):
+                    digests[p] = hash_file(p)
+        finally:
+            self._flusher.result()
         if self._errors:
             raise self._errors[0]
-        fresh: dict[Path, tuple[str, int]] = {}
-        for p, d in self._digests.items():
-            with contextlib.suppress(OSError):
-                st = p.stat()
-                if (st.st_ino, st.st_mtime_ns) == self._stats[p]:
-                    fresh[p] = d
-        return fresh
+        return digests
 
 
 def hash_and_fsync(paths: list[Path]) -> list[tuple[str, int]]:
-    """sha256 + size of each file, fsynced durably; see :class:`Digests`."""
-    d = Digests(paths).result()
-    return [d[p] for p in paths]
+    """sha256 + size of each file, fsynced durably (small files; see :class:`Digests` for the big pair)."""
+    return [hash_file(p, fsync=True) for p in paths]
 
 
 class HashCache:

@@ -13,8 +13,8 @@ import re
 import secrets
 import shutil
 import subprocess
-import threading
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -134,7 +134,8 @@ class MapStore:
         self.quarantine_dir = self.history_dir / QUARANTINE
         self._lock = StoreLock(self.meta / "lock")
         self._txn: SaveTransaction | None = None
-        self._tidy: threading.Thread | None = None
+        self._tidy: list[Future[None]] = []
+        self._workers: ThreadPoolExecutor | None = None
         self._manifests: dict[str, tuple[tuple[int, int, int], Version]] = {}
         self.warnings: list[str] = []
         """Non-fatal problems of the last operations (tidying after a commit point), for the caller to log."""
@@ -483,7 +484,11 @@ class MapStore:
                         src.chmod(0o444)  # nothing may write a stored version in place (serialize_map would)
                         os.link(src, obj)
                     entries[name] = FileEntry(digest, size)
-                    os.link(obj, tmp / name)
+                    try:
+                        os.link(obj, tmp / name)
+                    except FileNotFoundError:  # an orphan object was collected just now: keep our own copy
+                        src.chmod(0o444)
+                        os.link(src, tmp / name)
                 else:
                     entries[name] = known
                     os.link(src, tmp / name)
@@ -565,9 +570,10 @@ class MapStore:
         """Keep the kept version plus the newest ``history`` others; same for quarantine; drop orphan objects.
 
         The doomed folders are renamed to ``.del-*`` here (instant and atomic); freeing their blocks
-        (a 13.5 MB unlink costs milliseconds) runs in a background thread, off the save's critical
-        path. That is safe without the lock: an object is only unlinked at link count 1, and a
-        writer that links it meanwhile keeps the inode alive through its own link.
+        (a 13.5 MB unlink costs milliseconds) runs on a worker thread, off the save's critical
+        path; it may outlive the lock (the process waits for it at exit). That is safe: only
+        ``.del-*`` folders and objects at link count 1 (referenced by no version) are removed,
+        and a writer whose dedupe link to such an object fails keeps its own copy instead.
         """
         doomed: list[Path] = []
         others = [v for v in self.versions() if not v.kept]
@@ -577,15 +583,36 @@ class MapStore:
             q = sorted((d for d in self.quarantine_dir.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime_ns)
             for d in q[: max(0, len(q) - self.history)]:
                 doomed.append(self._doom(d))
-        self.tidy_wait()
-        self._tidy = threading.Thread(target=self._free, args=(doomed,), name="mapkeeper-tidy")
-        self._tidy.start()
+        self._tidy.append(self.pool.submit(self._free, doomed))
 
     def tidy_wait(self) -> None:
         """Wait until the background freeing of rotated-out versions is done (tests, benchmarks, exit)."""
-        if self._tidy is not None:
-            self._tidy.join()
-            self._tidy = None
+        while self._tidy:
+            self._tidy.pop().result()
+
+    @property
+    def pool(self) -> ThreadPoolExecutor:
+        """Two worker threads for flushing and tidying, made on first use and reused by every save."""
+        if self._workers is None:
+            self._workers = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mapkeeper-store")
+        return self._workers
+
+    def close(self) -> None:
+        """Finish background tidying and stop the worker threads (before a fork, at exit)."""
+        self.tidy_wait()
+        if self._workers is not None:
+            self._workers.shutdown(wait=True)
+            self._workers = None
+
+    def _discard(self, folder: Path) -> None:
+        """Delete a used staging folder in the background (after the commit point, nothing needs it)."""
+        gone = folder.with_name(f".done-{folder.name}")
+        try:
+            folder.rename(gone)
+        except OSError:
+            shutil.rmtree(folder, ignore_errors=True)
+            return
+        self._tidy.append(self.pool.submit(self._free, [gone]))
 
     def _free(self, doomed: list[Path]) -> None:
         for d in doomed:
@@ -808,15 +835,14 @@ class SaveTransaction:
             # Hash + flush what was staged in the background while the image is checked.
             staged = [self.folder / n for n in (*store.graph_names, *store.live_names)]
             staged = [p for p in staged if p.is_file() and not p.is_symlink()]
-            prehashed = Digests(staged) if staged else None
+            prehashed = Digests(staged, store.pool) if staged else None
             try:
                 try:
                     files = self._verified()
                     self._guard(files, driven_m, turned_rad)
                 except _Refusal as r:
-                    with contextlib.suppress(OSError):
-                        if prehashed:
-                            prehashed.result()
+                    if prehashed:
+                        prehashed.wait()
                     where = store._quarantine_dir(self.folder, r.reason, r.detail)
                     raise GuardRefused(
                         f"save refused ({r.reason}): {r.detail}; the kept map is untouched, the staged files are "
@@ -835,13 +861,12 @@ class SaveTransaction:
                 )
             except OSError as exc:
                 if prehashed:
-                    with contextlib.suppress(OSError):
-                        prehashed.result()
+                    prehashed.wait()
                 shutil.rmtree(self.folder, ignore_errors=True)
                 raise StoreError(
                     f"save failed, the kept map is untouched: {os_error_message(exc)}", path=store.root
                 ) from exc
-            shutil.rmtree(self.folder, ignore_errors=True)
+            store._discard(self.folder)
             return version
         finally:
             self._close()

@@ -64,7 +64,7 @@ def test_sigkill_during_saves_never_loses_the_kept_pair(tmp_path: Path) -> None:
     write_first_map(tmp_path, graph=20_000)
     installer = make_store(tmp_path)
     assert installer.install_first(ORIGINAL)
-    installer.tidy_wait()  # no thread of ours may be alive when the test forks
+    installer.close()  # no thread of ours may be alive when the test forks
     rng = random.Random(20261006)
     committed: dict[str, int] = {}
     kills = 0

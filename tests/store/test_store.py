@@ -74,6 +74,7 @@ def test_save_makes_links_manifest_and_keeps_identity(store: MapStore) -> None:
     assert doc["files"]["room.posegraph"] == {"sha256": sha256(store.root / "room.posegraph"), "size": 42_000}
     assert doc["driven_m"] == 2.0 and doc["previous"] == first.stamp
     assert "image: room_live.pgm" in (store.root / "room_live.yaml").read_text()
+    store.tidy_wait()  # the used staging folder is deleted in the background
     assert not any(store.staging.iterdir())
     # stored files are read-only: a serialize_map into the kept base name cannot rewrite history in place
     assert (store.root / "room.posegraph").stat().st_mode & 0o222 == 0
@@ -301,5 +302,6 @@ def test_root_hands_what_it_made_to_the_folder_owner(tmp_path: Path) -> None:
     s = make_store(maps)
     s.install_first(ORIGINAL)
     save(s, graph=40_300, seed=4)
+    s.tidy_wait()
     made = [p for top in (s.meta, s.history_dir) for p in top.rglob("*")] + [maps / "room.posegraph"]
     assert made and all(p.lstat().st_uid == 65534 for p in made), [p for p in made if p.lstat().st_uid != 65534]
