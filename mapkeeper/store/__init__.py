@@ -35,9 +35,11 @@ Why an interruption at any instant leaves the old or the new complete pair:
   the new one. The kept names go through ``current``, so ``room.posegraph`` and
   ``room.data`` always resolve into the same version folder: never a mix, never
   nothing.
-* Only then is history rotated (a folder is renamed to ``.del-*`` before it is
-  deleted, so no half version is ever visible) and unreferenced objects (link
-  count 1) are dropped.
+* Only then is history rotated: the kept version plus the newest ``maps.history``
+  others stay. A doomed folder is renamed to ``.del-*`` first, so no half version
+  is ever visible; freeing its blocks and dropping unreferenced objects (link
+  count 1) runs on a worker thread, off the save's critical path. The flush of
+  the staged files also runs there, while ``commit`` checks the image and hashes.
 * Whatever a killed writer left (staging folders, ``.tmp-*`` / ``.del-*`` folders,
   a complete version newer than ``current`` that never became kept) is cleaned
   up, or quarantined, by the next writer under the lock.
@@ -49,6 +51,11 @@ why saves and restores take the store lock and restore refuses while
 navigation runs. Stored files are read-only (0444), so a process that still
 serializes to the kept base name (the seed's old supervisor did) fails with a
 permission error instead of rewriting history in place.
+
+Stamps are UTC (``YYYYmmdd_HHMMSS``, ``_2``... within one second); order comes
+from each manifest's ``seq``, never from the clock. Run as root (a playbook,
+``sudo mapkeeper maps restore``), the store hands what it made to the owner of
+the maps folder, so the supervisor can still rotate it.
 
 A map identity (``<first map name>@<sha256[:12] of its graph>``) is recorded in
 every manifest; each save inherits it, a remap makes a new one. A keepout mask or

@@ -907,6 +907,8 @@ class SaveTransaction:
                 "may have been cut short by a full disk",
             )
         yaml_path = self.image_base.with_suffix(".yaml")
+        if not yaml_path.is_file() and self.why == "first map":
+            return files  # a first map kept as its pose graph only (install_live_map.sh copied just that)
         if not yaml_path.is_file():
             raise _Refusal("no image", f"save_map wrote no {yaml_path.name} (no /map received yet?)")
         try:

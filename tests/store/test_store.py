@@ -55,6 +55,24 @@ def test_install_first_refuses_existing_plain_files(tmp_path: Path) -> None:
     assert (tmp_path / "room.posegraph").read_bytes() == b"grown graph"
 
 
+def test_install_first_graph_only_and_spec_settings(tmp_path: Path) -> None:
+    from mapkeeper.schema import load_spec
+    from tests.store.storekit import write_spec
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    write_first_map(maps)
+    for ext in ("yaml", "pgm"):
+        (maps / f"{ORIGINAL}.{ext}").unlink()
+    loaded = load_spec(write_spec(tmp_path / "robot.yaml", maps))
+    s = MapStore.from_spec(loaded)
+    assert s.guard == loaded.spec.keeping.growth_guard and s.navigation_unit == "rosorin-nav"
+    assert s.live_formats == ("pgm", "png") and s.spec_hash == loaded.sha256 and s.history == 10
+    assert s.install_first(ORIGINAL)
+    v = s.kept_version()
+    assert v is not None and sorted(v.files) == ["room.data", "room.posegraph"] and v.spec_hash == loaded.sha256
+
+
 def test_install_first_missing_files(tmp_path: Path) -> None:
     with pytest.raises(StoreError, match=r"no first map: room_20260928.posegraph is missing"):
         make_store(tmp_path).install_first(ORIGINAL)
