@@ -139,8 +139,11 @@ def _install_first(args: argparse.Namespace) -> int:
         return 0
     v = store.kept_version()
     assert v is not None
-    for n in sorted(v.files):
+    for n in store.graph_names:
         printer.line(f"'{store.root / name}{Path(n).suffix}' -> '{store.root / n}'")
+    live = sorted(n for n in v.files if n not in store.graph_names)
+    if live:
+        printer.line(f"'{store.root / name}.yaml' -> live image {', '.join(live)}")
     printer.line(f"kept graph installed from {name} (version {v.stamp}, identity {v.identity})")
     return 0
 
