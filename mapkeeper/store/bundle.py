@@ -14,6 +14,7 @@ each extra against the bundle's list) before it changes anything in the store.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -224,7 +225,9 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
             f"bundle's {kept_stamp} the kept map (the current one stays in history)",
             path=store.root,
         )
-    added, skipped = [], []
+    added: list[str] = []
+    skipped: list[str] = []
+    renamed: dict[str, str] = {}
     for v in versions:
         mine = store.history_dir / v.stamp
         if mine.exists():
@@ -232,12 +235,14 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
                 same = read_manifest(mine).files == v.files
             except StoreError:
                 same = False
-            if not same:
-                raise StoreError(
-                    f"history/{v.stamp} exists here with other content than in the bundle; nothing was changed",
-                    path=mine,
-                )
+            if not same:  # another store's version made in the same second: import it under a new stamp
+                n = 1
+                while (store.history_dir / f"{v.stamp}_i{n}").exists():
+                    n += 1
+                renamed[v.stamp] = f"{v.stamp}_i{n}"
+                continue
             skipped.append(v.stamp)
+    kept_stamp = renamed.get(kept_stamp, kept_stamp)
     conflicts = [
         n for n, e in extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
     ]
@@ -266,9 +271,13 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
                 f.chmod(0o444)
                 obj.hardlink_to(f)
         (d / MANIFEST).chmod(0o444)
+        stamp = renamed.get(v.stamp, v.stamp)
+        if stamp != v.stamp:
+            note = f"{v.note}; imported as {stamp} (was {v.stamp} in {bundle.name})".lstrip("; ")
+            dataclasses.replace(v, stamp=stamp, note=note).write_manifest(d)
         fsync_dir(d)
-        d.rename(store.history_dir / v.stamp)
-        added.append(v.stamp)
+        d.rename(store.history_dir / stamp)
+        added.append(stamp)
     fsync_dir(store.objects)
     fsync_dir(store.history_dir)
     top = max(store.versions(), key=lambda x: x.seq)

@@ -323,3 +323,41 @@ def test_root_hands_what_it_made_to_the_folder_owner(tmp_path: Path) -> None:
     s.tidy_wait()
     made = [p for top in (s.meta, s.history_dir) for p in top.rglob("*")] + [maps / "room.posegraph"]
     assert made and all(p.lstat().st_uid == 65534 for p in made), [p for p in made if p.lstat().st_uid != 65534]
+
+
+def test_import_replace_keeps_the_bundle_map_and_loses_nothing(tmp_path: Path) -> None:
+    from mapkeeper.store import export_store, import_bundle
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    write_first_map(a)
+    sa = make_store(a)
+    sa.install_first(ORIGINAL)
+    save(sa, graph=41_000, seed=1)
+    bundle = export_store(sa, tmp_path / "a.tar").path
+    write_first_map(b, graph=50_000)  # another robot's map: a different identity
+    sb = make_store(b)
+    sb.install_first(ORIGINAL)
+    old = sb.kept_version()
+    assert old is not None
+    first_a = sa.versions()[-1]
+    old.path.rename(old.path.with_name(first_a.stamp))  # the same stamp on both robots, other content
+    sb.current.unlink()
+    sb.current.symlink_to(f"../history/{first_a.stamp}")
+    (old.path.with_name(first_a.stamp) / "manifest.json").chmod(0o644)
+    doc = json.loads((old.path.with_name(first_a.stamp) / "manifest.json").read_text())
+    doc["stamp"] = first_a.stamp
+    (old.path.with_name(first_a.stamp) / "manifest.json").write_text(json.dumps(doc))
+    old = sb.kept_version()
+    assert old is not None and old.identity != sa.identity()
+    with pytest.raises(StoreError, match="navigation runs"):
+        import_bundle(sb, bundle, replace=True, navigation_active=lambda: True)
+    r = import_bundle(sb, bundle, replace=True, navigation_active=lambda: False)
+    assert r.kept.why == "import" and r.kept.identity == sa.identity() and len(r.added) == 2
+    assert f"{first_a.stamp}_i1" in r.added
+    assert sha256(b / "room.posegraph") == sha256(a / "room.posegraph")
+    assert old.stamp in {v.stamp for v in sb.versions()}  # the replaced map stays in history
+    assert sb.verify() == []
+    # the differing original was kept aside, not lost
+    assert (sb.meta / "replaced").is_dir() and any((sb.meta / "replaced").rglob(f"{ORIGINAL}.posegraph"))
