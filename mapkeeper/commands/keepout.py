@@ -102,6 +102,15 @@ def _options(args: argparse.Namespace, *, need_seed: bool) -> tuple[tuple[float,
     return seed, opts, source
 
 
+def _refuse_overwriting(out: Path, m: Any) -> None:
+    """A mask must never replace the map it was made from (its YAML or its image)."""
+    target = Path(out).resolve()
+    pgm = target.with_name(target.name.removesuffix(".yaml") + ".pgm")
+    for p in (m.yaml_path, m.image_path):
+        if p is not None and Path(p).resolve() in (target, pgm):
+            raise UsageError(f"{out} would overwrite the map's own file {p}: choose another -o")
+
+
 def _describe(opts: MaskOptions) -> str:
     rule = f"pixel >= {opts.free_min}" if opts.free_rule == "pixel" else "Nav2-free under the map's YAML"
     return f"free = {rule}, {opts.connectivity}-connected"
@@ -117,6 +126,7 @@ def _make(args: argparse.Namespace) -> int:
     m = load_map(args.map)
     result = make_keepout(m, seed[0], seed[1], opts)
     out = args.output or installed_mask_name(args.map)
+    _refuse_overwriting(out, m)
     comment = (
         f"Keepout mask made by mapkeeper keepout make from {args.map.name}: flood fill of free space\n"
         f"from ({seed[0]:g}, {seed[1]:g}) ({source}; {_describe(opts)}). 0 = keepout, 254 = allowed."
@@ -209,6 +219,7 @@ def _fit(args: argparse.Namespace) -> int:
     m = load_map(args.map)
     result = fit_mask(mask, m, refill_from=seed if args.refill else None, options=opts)
     out = args.output or installed_mask_name(args.map)
+    _refuse_overwriting(out, m)
     if Path(out).resolve() == Path(args.mask).resolve():
         raise UsageError(f"{out} is the input mask: write the fitted mask under another name (-o)")
     how = (

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from mapkeeper.commands._common import add_json
+from mapkeeper.errors import UsageError
 
 __all__ = ["register"]
 
@@ -103,6 +104,8 @@ def _show(args: argparse.Namespace) -> int:
     from mapkeeper.maps import load_map
     from mapkeeper.maps.preview import render_map_png
 
+    if args.max_size < 16:
+        raise UsageError(f"--max-size {args.max_size} is too small for a readable picture (>= 16)")
     m = load_map(args.map)
     mask = load_map(args.keepout) if args.keepout is not None else None
     poses = [(float(x), float(y), float(t)) for x, y, t in args.pose]

@@ -431,3 +431,20 @@ def test_real_map_saver_yaml_reproduced(tmp_path: Path) -> None:
     y, _ = save_map(m, tmp_path / "lidarbot_library_save", free_thresh=0.25, origin_digits=3, warn=lambda s: None)
     body = src.read_text().split("\n", 1)[1]  # drop the staging comment line
     assert y.read_text() == body
+
+
+@pytest.mark.parametrize(("free", "occ"), [(0.196, 0.65), (0.25, 0.65), (0.1, 0.9)])
+def test_trinary_save_load_of_every_cell_value(tmp_path: Path, free: float, occ: float) -> None:
+    """Every int8 cell through map_saver's trinary save and map_server's load with the same YAML."""
+    data = np.arange(-128, 128, dtype=np.int8).reshape(16, 16)
+    m = OccupancyMap(data=data, resolution=0.05, origin=(0.0, 0.0, 0.0))
+    y, _ = save_map(m, tmp_path / "all", free_thresh=free, occupied_thresh=occ, warn=lambda s: None)
+    back = load_map(y).data
+    c = data.astype(int)
+    unknown_back = 0 if free > 1 - 205 / 255 else -1  # the trap: 205 reloads as free under 0.25
+    expected = np.where(
+        (c < 0) | (c > 100),
+        unknown_back,
+        np.where(c <= round(free * 100), 0, np.where(c >= round(occ * 100), 100, unknown_back)),
+    )
+    assert np.array_equal(back, expected)

@@ -366,3 +366,15 @@ def test_fill_with_more_components_than_uint16_labels() -> None:
     allowed = flood_fill(free, (0, 5))
     assert int(allowed.sum()) == 600
     assert int(flood_fill(free, (10, 10)).sum()) == 1
+
+
+def test_make_never_overwrites_the_map(tmp_path: Path) -> None:
+    shutil.copy(EXAMPLE, tmp_path / "m.yaml")
+    shutil.copy(REPO / "maps" / "example_room.pgm", tmp_path / "example_room.pgm")
+    before = (tmp_path / "m.yaml").read_bytes()
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", "-0.17", "0.07", "-o", tmp_path / "m.yaml")
+    assert r.code == 2 and "would overwrite the map's own file" in r.err
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", "-0.17", "0.07", "-o", tmp_path / "example_room.yaml")
+    assert r.code == 2
+    assert (tmp_path / "m.yaml").read_bytes() == before
+    assert (tmp_path / "example_room.pgm").read_bytes() == (REPO / "maps" / "example_room.pgm").read_bytes()

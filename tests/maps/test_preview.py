@@ -92,3 +92,17 @@ def test_big_building_reduced_keeps_one_cell_walls() -> None:
         assert (img[10:900, col // 4] == 0).all()
     assert tuple(img[900, 510]) == COLORS["free"]  # grid rows 0..999 are free: image bottom
     assert tuple(img[100, 510]) == COLORS["unknown"]  # grid rows >= 3000 unknown: image top
+
+
+def test_show_bad_input_exit_2_nothing_written(tmp_path: Path) -> None:
+    coarse = tmp_path / "coarse.yaml"
+    coarse.write_text(
+        MASK.read_text()
+        .replace("resolution: 0.05", "resolution: 0.1")
+        .replace("image: example_room_keepout.pgm", f"image: {REPO / 'maps' / 'example_room_keepout.pgm'}")
+    )
+    out = tmp_path / "x.png"
+    r = run_cli("map", "show", EXAMPLE, "--keepout", coarse, "-o", out)
+    assert r.code == 2 and "resolution 0.1 differs" in r.err and not out.exists()
+    r = run_cli("map", "show", EXAMPLE, "--max-size", "0", "-o", out)
+    assert r.code == 2 and not out.exists()
