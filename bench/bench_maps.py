@@ -175,8 +175,11 @@ def main(argv: list[str] | None = None) -> int:
 
     # 3. load vs bare decode
     pgm = folder / "building.pgm"
-    t_bare = best_of(5, lambda: np.asarray(Image.open(pgm)))
-    t_load = best_of(5, lambda: load_map(yaml_path))
+    # interleaved, best of 9 each: on a shared machine both sides then see the same load
+    t_bare, t_load = float("inf"), float("inf")
+    for _ in range(9):
+        t_bare = min(t_bare, best_of(1, lambda: np.asarray(Image.open(pgm))))
+        t_load = min(t_load, best_of(1, lambda: load_map(yaml_path)))
     print(
         f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms: "
         f"ratio {t_load / t_bare:.2f} (target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"

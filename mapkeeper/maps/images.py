@@ -52,7 +52,7 @@ class Raster:
     kind: str  # human description, e.g. "PGM P5 8-bit gray"
     # The samples of an 8-bit gray image as one contiguous buffer (image order), so that a
     # 256-entry table can be applied with bytes.translate: one C pass, no index arrays.
-    buffer: bytes | bytearray | None = None
+    buffer: bytes | None = None
 
     @property
     def height(self) -> int:
@@ -114,16 +114,9 @@ def _read_pnm(path: Path) -> Raster:
         if width <= 0 or height <= 0 or int(m.group(4)) < 1:
             return _parse_pnm(head, path)
         need = width * height
-        buf = bytearray(need)
-        view = memoryview(buf)
-        start = m.end()
-        have = min(need, len(head) - start)
-        view[:have] = head[start : start + have]
-        while have < need:
-            got = f.readinto(view[have:])
-            if not got:
-                break
-            have += got
+        f.seek(m.end())
+        buf = f.read(need)  # one allocation filled by the read: no zeroing, no second copy
+        have = len(buf)
     if have < need:
         raise MapFileError(
             f"truncated P5 image: header says {width}x{height} ({need} bytes of pixels) "
