@@ -155,7 +155,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="mapkeeper.maps benchmarks")
     ap.add_argument("--size", type=int, default=4000, help="building map side in cells (default 4000)")
     ap.add_argument("--keep", type=Path, help="keep the generated files in this folder")
+    ap.add_argument(
+        "--only",
+        action="append",
+        choices=("load", "fill", "memory", "command"),
+        help="run only these parts (repeatable; default all)",
+    )
     args = ap.parse_args(argv)
+    parts = set(args.only or ("load", "fill", "memory", "command"))
 
     from PIL import Image
 
@@ -175,73 +182,80 @@ def main(argv: list[str] | None = None) -> int:
 
     # 3. load vs bare decode
     pgm = folder / "building.pgm"
-    # interleaved, best of 9 each: on a shared machine both sides then see the same load
-    t_bare, t_load = float("inf"), float("inf")
-    for _ in range(9):
-        t_bare = min(t_bare, best_of(1, lambda: np.asarray(Image.open(pgm))))
-        t_load = min(t_load, best_of(1, lambda: load_map(yaml_path)))
-    print(
-        f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms: "
-        f"ratio {t_load / t_bare:.2f} (target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"
-    )
+    if "load" in parts:
+        # interleaved, 15 runs each: on a shared machine both sides then see the same load
+        bare, load = [], []
+        for _ in range(15):
+            bare.append(best_of(1, lambda: np.asarray(Image.open(pgm))))
+            load.append(best_of(1, lambda: load_map(yaml_path)))
+        t_bare, t_load = min(bare), min(load)
+        median = float(np.median(np.array(load) / np.array(bare)))
+        print(
+            f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms (best of 15): "
+            f"ratio {t_load / t_bare:.2f}, median of paired runs {median:.2f} "
+            f"(target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"
+        )
 
     # 1. fill vs the seed's deque fill, same process, same free mask and seed cell
     m = load_map(yaml_path)
     s = seed_cell(m, x, y)
     assert s is not None
-    fill_vs_seed(free_cells(m), s)
+    if "fill" in parts:
+        fill_vs_seed(free_cells(m), s)
 
     # 4. peak memory of keepout make above the loaded map
-    gc.collect()
-    tracemalloc.start()
-    base = tracemalloc.get_traced_memory()[0]
-    result = make_keepout(m, x, y)
-    write_mask(result.allowed, m, folder / "mem_keepout.yaml")
-    del result
-    peak = tracemalloc.get_traced_memory()[1] - base
-    tracemalloc.stop()
-    print(
-        f"memory: keepout make peak {peak / 1e6:.1f} MB above the loaded map = {peak / cells:.2f} bytes/cell "
-        f"(target <= 6: {verdict(peak / cells <= 6)})"
-    )
+    if "memory" in parts:
+        gc.collect()
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+        result = make_keepout(m, x, y)
+        write_mask(result.allowed, m, folder / "mem_keepout.yaml")
+        del result
+        peak = tracemalloc.get_traced_memory()[1] - base
+        tracemalloc.stop()
+        print(
+            f"memory: keepout make peak {peak / 1e6:.1f} MB above the loaded map = {peak / cells:.2f} bytes/cell "
+            f"(target <= 6: {verdict(peak / cells <= 6)})"
+        )
 
     # 2. whole command vs the seed's whole snippet as a script
-    script = folder / "seed_keepout.py"
-    script.write_text(
-        SEED_SCRIPT.format(
-            pgm=pgm,
-            ox=ORIGIN[0],
-            oy=ORIGIN[1],
-            x=x,
-            y=y,
-            out_pgm=folder / "seed_keepout.pgm",
-            out_yaml=folder / "seed_keepout.yaml",
+    if "command" in parts:
+        script = folder / "seed_keepout.py"
+        script.write_text(
+            SEED_SCRIPT.format(
+                pgm=pgm,
+                ox=ORIGIN[0],
+                oy=ORIGIN[1],
+                x=x,
+                y=y,
+                out_pgm=folder / "seed_keepout.pgm",
+                out_yaml=folder / "seed_keepout.yaml",
+            )
         )
-    )
-    env_py = sys.executable
-    cmd = [
-        env_py,
-        "-m",
-        "mapkeeper",
-        "keepout",
-        "make",
-        str(yaml_path),
-        "--from",
-        repr(x),
-        repr(y),
-        "-o",
-        str(folder / "building_keepout.yaml"),
-    ]
-    t_cmd = best_of(3, lambda: subprocess.run(cmd, check=True, cwd=REPO, capture_output=True))
-    t0 = time.perf_counter()
-    out = subprocess.run([env_py, str(script)], check=True, capture_output=True, text=True)
-    t_script = time.perf_counter() - t0
-    same_file = (folder / "seed_keepout.pgm").read_bytes() == (folder / "building_keepout.pgm").read_bytes()
-    print(
-        f"command: mapkeeper keepout make {t_cmd:.2f} s, seed snippet as a script {t_script:.1f} s "
-        f"({out.stdout.strip()}; same mask bytes: {same_file}): {t_script / t_cmd:.0f}x "
-        f"(target >= 10x: {verdict(t_script / t_cmd >= 10)})"
-    )
+        env_py = sys.executable
+        cmd = [
+            env_py,
+            "-m",
+            "mapkeeper",
+            "keepout",
+            "make",
+            str(yaml_path),
+            "--from",
+            repr(x),
+            repr(y),
+            "-o",
+            str(folder / "building_keepout.yaml"),
+        ]
+        t_cmd = best_of(3, lambda: subprocess.run(cmd, check=True, cwd=REPO, capture_output=True))
+        t0 = time.perf_counter()
+        out = subprocess.run([env_py, str(script)], check=True, capture_output=True, text=True)
+        t_script = time.perf_counter() - t0
+        same_file = (folder / "seed_keepout.pgm").read_bytes() == (folder / "building_keepout.pgm").read_bytes()
+        print(
+            f"command: mapkeeper keepout make {t_cmd:.2f} s, seed snippet as a script {t_script:.1f} s "
+            f"({out.stdout.strip()}; same mask bytes: {same_file}): {t_script / t_cmd:.0f}x "
+            f"(target >= 10x: {verdict(t_script / t_cmd >= 10)})"
+        )
     tmp_ctx.cleanup()
     return 0
 
