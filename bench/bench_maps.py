@@ -131,6 +131,28 @@ def seed_deque_fill(free: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     return seen
 
 
+ONE_SHOT = """\
+import sys, time
+sys.path.insert(0, {repo!r})
+import numpy as np
+from PIL import Image
+from mapkeeper.maps import load_map
+t = time.perf_counter()
+if {which!r} == "load":
+    load_map({yaml!r})
+else:
+    np.asarray(Image.open({pgm!r}))
+print(time.perf_counter() - t)
+"""
+
+
+def one_shot(which: str, yaml_path: Path, pgm: Path) -> float:
+    """One load (or one bare decode) in a fresh interpreter, imports excluded: what one CLI call pays."""
+    code = ONE_SHOT.format(repo=str(REPO), which=which, yaml=str(yaml_path), pgm=str(pgm))
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    return float(out.stdout.strip())
+
+
 def fill_vs_seed(free: np.ndarray, s: tuple[int, int]) -> None:
     """Benchmark 1: the same free mask and seed cell through both fills."""
     from mapkeeper.maps.keepout import flood_fill
@@ -194,6 +216,14 @@ def main(argv: list[str] | None = None) -> int:
             f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms (best of 15): "
             f"ratio {t_load / t_bare:.2f}, median of paired runs {median:.2f} "
             f"(target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"
+        )
+        # Pillow's block cache reuses its image memory from one decode to the next in a loop,
+        # while each load_map allocates fresh arrays; a CLI call loads once, so also time that.
+        shots_load = [one_shot("load", yaml_path, pgm) for _ in range(5)]
+        shots_bare = [one_shot("bare", yaml_path, pgm) for _ in range(5)]
+        print(
+            f"load, once per fresh process (as a CLI call): load_map {min(shots_load) * 1e3:.1f} ms, "
+            f"bare Pillow+numpy {min(shots_bare) * 1e3:.1f} ms: ratio {min(shots_load) / min(shots_bare):.2f}"
         )
 
     # 1. fill vs the seed's deque fill, same process, same free mask and seed cell

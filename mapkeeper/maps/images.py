@@ -50,8 +50,8 @@ class Raster:
     alpha: np.ndarray | None
     maxval: int
     kind: str  # human description, e.g. "PGM P5 8-bit gray"
-    # The samples of an 8-bit gray image as one contiguous buffer (image order), so that a
-    # 256-entry table can be applied with bytes.translate: one C pass, no index arrays.
+    # The samples of an 8-bit gray image as bytes when the decoder produced them that way
+    # (saves a copy when a 256-entry table is applied with bytes.translate).
     buffer: bytes | None = None
 
     @property
@@ -115,8 +115,9 @@ def _read_pnm(path: Path) -> Raster:
             return _parse_pnm(head, path)
         need = width * height
         f.seek(m.end())
-        buf = f.read(need)  # one allocation filled by the read: no zeroing, no second copy
-        have = len(buf)
+        # numpy's allocation (huge pages for big arrays) filled by one read
+        samples = np.fromfile(f, dtype=np.uint8, count=need)
+        have = int(samples.size)
     if have < need:
         raise MapFileError(
             f"truncated P5 image: header says {width}x{height} ({need} bytes of pixels) "
@@ -124,11 +125,11 @@ def _read_pnm(path: Path) -> Raster:
             path=path,
         )
     maxval = int(m.group(4))
-    samples = np.frombuffer(buf, dtype=np.uint8).reshape(height, width)
+    samples = samples.reshape(height, width)
     if maxval != 255 and int(samples.max()) > maxval:
         raise MapFileError(f"P5 image has a sample above its maxval {maxval}", path=path)
     note = "" if maxval == 255 else f" maxval {maxval}"
-    return Raster(samples, None, maxval, f"PGM P5 8-bit gray{note}", buf)
+    return Raster(samples, None, maxval, f"PGM P5 8-bit gray{note}")
 
 
 def _parse_pnm(buf: bytes, path: Path) -> Raster:

@@ -299,6 +299,46 @@ def _cells_from_qsum(
     return out
 
 
+def apply_table8(v: np.ndarray, lut: np.ndarray, buffer: bytes | None = None) -> np.ndarray:
+    """``lut[v]`` for uint8 ``v`` and a 256-entry int8 table, without numpy's slow fancy indexing.
+
+    Tables of up to three runs of equal values (every trinary map, and raw / scale tables that
+    happen to be that simple) become two comparisons combined in modular uint8 arithmetic:
+    with runs ``a`` on [0, t1), ``b`` on [t1, t2), ``c`` on [t2, 256),
+    ``lut[v] = c + (b - c) [v < t2] + (a - b) [v < t1]  (mod 256)``, about four SIMD passes.
+    Any other table goes through ``bytes.translate`` (one scalar C pass).
+    """
+    table = lut.view(np.uint8)
+    starts = (np.flatnonzero(table[1:] != table[:-1]) + 1).tolist()
+    if len(starts) > 2:
+        src = buffer if buffer is not None else np.ascontiguousarray(v).tobytes()
+        return np.frombuffer(src.translate(table.tobytes()), dtype=np.int8).reshape(v.shape)
+    bounds = [0, *starts]
+    values = [int(table[b]) for b in bounds]
+    # terms (threshold t, coefficient k): k * [v < t], from the innermost run outwards
+    terms = [(bounds[i + 1], (values[i] - values[i + 1]) % 256) for i in range(len(values) - 1)]
+    base = values[-1]
+    acc: np.ndarray | None = None
+    for t, k in terms:
+        m = np.less(v, t).view(np.uint8)
+        if k == 255 and acc is not None:
+            np.subtract(acc, m, out=acc)
+            continue
+        if k == 255:
+            np.negative(m, out=m)
+        elif k != 1:
+            np.multiply(m, k, out=m)
+        if acc is None:
+            acc = m
+        else:
+            np.add(acc, m, out=acc)
+    if acc is None:
+        acc = np.full(v.shape, base, dtype=np.uint8)
+    elif base:
+        np.add(acc, base, out=acc)
+    return acc.view(np.int8)
+
+
 def cells_from_raster(
     raster: Raster, mode: MapMode, negate: bool, occupied_thresh: float, free_thresh: float
 ) -> np.ndarray:
@@ -315,12 +355,10 @@ def cells_from_raster(
         return _cells_from_qsum(qsum, n, mode=mode, negate=negate, occ_t=occupied_thresh, free_t=free_thresh)
 
     color, alpha = raster.color, raster.alpha
-    if raster.buffer is not None and alpha is None and raster.maxval <= 255:
+    if raster.is_gray and alpha is None and raster.maxval <= 255:
         lut = np.full(256, -1, dtype=np.int8)
         lut[: raster.maxval + 1] = rule(3 * qlut)
-        table = lut.view(np.uint8).tobytes()
-        out = raster.buffer.translate(table)
-        return np.frombuffer(out, dtype=np.int8).reshape(color.shape)
+        return apply_table8(color, lut, raster.buffer)
     if raster.is_gray and not with_alpha:
         cells = np.asarray(rule(3 * qlut)[color])
     elif raster.is_gray and alpha is not None and raster.maxval <= 255:

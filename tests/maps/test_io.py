@@ -448,3 +448,22 @@ def test_trinary_save_load_of_every_cell_value(tmp_path: Path, free: float, occ:
         np.where(c <= round(free * 100), 0, np.where(c >= round(occ * 100), 100, unknown_back)),
     )
     assert np.array_equal(back, expected)
+
+
+def test_apply_table8_equals_plain_indexing() -> None:
+    from mapkeeper.maps.io import apply_table8
+
+    rng = np.random.default_rng(11)
+    v = rng.integers(0, 256, (64, 64), dtype=np.uint8)
+    v.flat[:256] = np.arange(256)
+    tables = [
+        np.full(256, 7, np.int8),  # one run
+        np.where(np.arange(256) < 90, 100, 0).astype(np.int8),  # two runs
+        np.where(np.arange(256) < 90, 100, np.where(np.arange(256) < 206, -1, 0)).astype(np.int8),  # trinary
+        np.where(np.arange(256) < 40, 0, np.where(np.arange(256) < 210, -1, 100)).astype(np.int8),  # negate
+        np.where(np.arange(256) < 1, -128, np.where(np.arange(256) < 255, 127, -1)).astype(np.int8),  # extremes
+        (np.arange(256) % 101).astype(np.int8),  # many runs: translate
+    ]
+    for lut in tables:
+        assert np.array_equal(apply_table8(v, lut), lut[v])
+        assert np.array_equal(apply_table8(v, lut, v.tobytes()), lut[v])
