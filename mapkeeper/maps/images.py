@@ -104,7 +104,7 @@ _HEADER_READ = 65536  # comment lines longer than this in a PNM header are not s
 
 
 def _read_pnm(path: Path) -> Raster:
-    """8-bit P5 straight into one buffer (header parsed from the first bytes); the rest via _parse_pnm."""
+    """8-bit P5 read straight into a numpy array after its header; other PNM kinds via _parse_pnm."""
     with path.open("rb") as f:
         head = f.read(_HEADER_READ)
         m = _PNM_HEADER.match(head)
