@@ -42,6 +42,7 @@ __all__ = [
     "installed_mask_name",
     "make_keepout",
     "mask_paths",
+    "mask_pixels",
     "nearest_free",
     "seed_cell",
     "write_mask",
@@ -204,14 +205,29 @@ def make_keepout(m: OccupancyMap, x: float, y: float, options: MaskOptions | Non
     return KeepoutResult(allowed, seed, n, n * m.resolution * m.resolution, border)
 
 
-def _mask_pgm(allowed: np.ndarray) -> bytearray:
-    """PGM bytes (three-line header) with 0 keepout / 254 allowed, written in place."""
+def mask_pixels(options: MaskOptions) -> tuple[int, int]:
+    """(keepout pixel, allowed pixel) that load as 100 and 0 under the mask's own YAML.
+
+    scale / trinary: 0 and 254 (the seed's), swapped when negate is 1; raw: the cell values
+    themselves, 100 and 0 (raw ignores negate).
+    """
+    if options.mode == "raw":
+        return 100, 0
+    if options.negate:
+        return ALLOWED_PIXEL, KEEPOUT_PIXEL
+    return KEEPOUT_PIXEL, ALLOWED_PIXEL
+
+
+def _mask_pgm(allowed: np.ndarray, keepout_px: int, allowed_px: int) -> bytearray:
+    """PGM bytes (three-line header), written in place: no per-cell temporary beyond the output."""
     h, w = allowed.shape
     header = b"P5\n%d %d\n255\n" % (w, h)
     buf = bytearray(len(header) + w * h)
     buf[: len(header)] = header
     out = np.frombuffer(buf, dtype=np.uint8, offset=len(header)).reshape(h, w)
-    np.multiply(allowed, ALLOWED_PIXEL, out=out, casting="unsafe")
+    np.multiply(allowed, allowed_px - keepout_px, out=out, casting="unsafe")  # uint8 wraps as intended
+    if keepout_px:
+        np.add(out, keepout_px, out=out, casting="unsafe")
     return buf
 
 
@@ -242,7 +258,7 @@ def write_mask(
     )
     if opts.negate:
         text = text.replace("\nnegate: 0\n", "\nnegate: 1\n")
-    image = _mask_pgm(allowed if not opts.negate else ~allowed)
+    image = _mask_pgm(allowed, *mask_pixels(opts))
     # atomic_write_bytes only takes a memoryview of the buffer: no 1-byte-per-cell copy to bytes
     atomic_write_bytes(pgm_path, cast(bytes, image))
     atomic_write_text(yaml_path, text + "\n")

@@ -378,3 +378,15 @@ def test_make_never_overwrites_the_map(tmp_path: Path) -> None:
     assert r.code == 2
     assert (tmp_path / "m.yaml").read_bytes() == before
     assert (tmp_path / "example_room.pgm").read_bytes() == (REPO / "maps" / "example_room.pgm").read_bytes()
+
+
+@pytest.mark.parametrize(("mode", "negate"), [("scale", 0), ("scale", 1), ("trinary", 0), ("trinary", 1), ("raw", 0)])
+def test_mask_loads_as_keepout_100_allowed_0_in_every_mode(tmp_path: Path, mode: str, negate: int) -> None:
+    m = load_map(EXAMPLE)
+    allowed = make_keepout(m, *HOME).allowed
+    opts = MaskOptions(mode=mode, negate=negate)  # type: ignore[arg-type]
+    y, _ = write_mask(allowed, m, tmp_path / "k.yaml", options=opts)
+    mask = load_map(y)
+    assert (mask.mode, mask.negate) == (mode, bool(negate))
+    assert np.array_equal(mask.data[::-1] == 0, allowed)
+    assert np.array_equal(mask.data[::-1] == 100, ~allowed)
