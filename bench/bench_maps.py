@@ -235,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # 4. peak memory of keepout make above the loaded map
     if "memory" in parts:
+        import scipy.ndimage  # noqa: F401 - its module objects are not memory per cell: import before tracing
+
         gc.collect()
         tracemalloc.start()
         base = tracemalloc.get_traced_memory()[0]

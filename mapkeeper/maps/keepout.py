@@ -225,9 +225,10 @@ def _mask_pgm(allowed: np.ndarray, keepout_px: int, allowed_px: int) -> bytearra
     buf = bytearray(len(header) + w * h)
     buf[: len(header)] = header
     out = np.frombuffer(buf, dtype=np.uint8, offset=len(header)).reshape(h, w)
-    np.multiply(allowed, allowed_px - keepout_px, out=out, casting="unsafe")  # uint8 wraps as intended
+    # uint8 arithmetic modulo 256: allowed * (allowed_px - keepout_px) + keepout_px
+    np.multiply(allowed.view(np.uint8), np.uint8((allowed_px - keepout_px) % 256), out=out)
     if keepout_px:
-        np.add(out, keepout_px, out=out, casting="unsafe")
+        np.add(out, np.uint8(keepout_px), out=out)
     return buf
 
 
