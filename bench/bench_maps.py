@@ -153,6 +153,28 @@ def one_shot(which: str, yaml_path: Path, pgm: Path) -> float:
     return float(out.stdout.strip())
 
 
+def rss_peak_above(fn: Callable[[], object]) -> float | None:
+    """Peak resident memory of ``fn`` above the resident memory before it (Linux: VmHWM reset)."""
+
+    def status() -> dict[str, int]:
+        out = {}
+        with Path("/proc/self/status").open() as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key in ("VmHWM", "VmRSS"):
+                    out[key] = int(value.split()[0]) * 1024
+        return out
+
+    try:
+        gc.collect()
+        Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS
+    except OSError:
+        return None
+    before = status()["VmRSS"]
+    fn()
+    return float(status()["VmHWM"] - before)
+
+
 def fill_vs_seed(free: np.ndarray, s: tuple[int, int]) -> None:
     """Benchmark 1: the same free mask and seed cell through both fills."""
     from mapkeeper.maps.keepout import flood_fill
@@ -237,6 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     if "memory" in parts:
         import scipy.ndimage  # noqa: F401 - its module objects are not memory per cell: import before tracing
 
+        # first, before anything has been freed into the heap: resident memory, the OS's view
+        rss = rss_peak_above(lambda: write_mask(make_keepout(m, x, y).allowed, m, folder / "rss_keepout.yaml"))
+
         gc.collect()
         tracemalloc.start()
         base = tracemalloc.get_traced_memory()[0]
@@ -249,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
             f"memory: keepout make peak {peak / 1e6:.1f} MB above the loaded map = {peak / cells:.2f} bytes/cell "
             f"(target <= 6: {verdict(peak / cells <= 6)})"
         )
+        if rss is not None:
+            print(f"memory cross-check: resident set high-water mark {rss / cells:.2f} bytes/cell above the loaded map")
 
     # 2. whole command vs the seed's whole snippet as a script
     if "command" in parts:
