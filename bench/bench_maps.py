@@ -131,6 +131,50 @@ def seed_deque_fill(free: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     return seen
 
 
+ONE_SHOT = """\
+import sys, time
+sys.path.insert(0, {repo!r})
+import numpy as np
+from PIL import Image
+from mapkeeper.maps import load_map
+t = time.perf_counter()
+if {which!r} == "load":
+    load_map({yaml!r})
+else:
+    np.asarray(Image.open({pgm!r}))
+print(time.perf_counter() - t)
+"""
+
+
+def one_shot(which: str, yaml_path: Path, pgm: Path) -> float:
+    """One load (or one bare decode) in a fresh interpreter, imports excluded: what one CLI call pays."""
+    code = ONE_SHOT.format(repo=str(REPO), which=which, yaml=str(yaml_path), pgm=str(pgm))
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    return float(out.stdout.strip())
+
+
+def rss_peak_above(fn: Callable[[], object]) -> float | None:
+    """Peak resident memory of ``fn`` above the resident memory before it (Linux: VmHWM reset)."""
+
+    def status() -> dict[str, int]:
+        out = {}
+        with Path("/proc/self/status").open() as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key in ("VmHWM", "VmRSS"):
+                    out[key] = int(value.split()[0]) * 1024
+        return out
+
+    try:
+        gc.collect()
+        Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS
+    except OSError:
+        return None
+    before = status()["VmRSS"]
+    fn()
+    return float(status()["VmHWM"] - before)
+
+
 def fill_vs_seed(free: np.ndarray, s: tuple[int, int]) -> None:
     """Benchmark 1: the same free mask and seed cell through both fills."""
     from mapkeeper.maps.keepout import flood_fill
@@ -155,7 +199,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="mapkeeper.maps benchmarks")
     ap.add_argument("--size", type=int, default=4000, help="building map side in cells (default 4000)")
     ap.add_argument("--keep", type=Path, help="keep the generated files in this folder")
+    ap.add_argument(
+        "--only",
+        action="append",
+        choices=("load", "fill", "memory", "command"),
+        help="run only these parts (repeatable; default all)",
+    )
     args = ap.parse_args(argv)
+    parts = set(args.only or ("load", "fill", "memory", "command"))
 
     from PIL import Image
 
@@ -175,70 +226,95 @@ def main(argv: list[str] | None = None) -> int:
 
     # 3. load vs bare decode
     pgm = folder / "building.pgm"
-    t_bare = best_of(5, lambda: np.asarray(Image.open(pgm)))
-    t_load = best_of(5, lambda: load_map(yaml_path))
-    print(
-        f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms: "
-        f"ratio {t_load / t_bare:.2f} (target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"
-    )
+    if "load" in parts:
+        # interleaved, 15 runs each: on a shared machine both sides then see the same load
+        bare, load = [], []
+        for _ in range(15):
+            bare.append(best_of(1, lambda: np.asarray(Image.open(pgm))))
+            load.append(best_of(1, lambda: load_map(yaml_path)))
+        t_bare, t_load = min(bare), min(load)
+        median = float(np.median(np.array(load) / np.array(bare)))
+        print(
+            f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms (best of 15): "
+            f"ratio {t_load / t_bare:.2f}, median of paired runs {median:.2f} "
+            f"(target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"
+        )
+        # Pillow's block cache reuses its image memory from one decode to the next in a loop,
+        # while each load_map allocates fresh arrays; a CLI call loads once, so also time that.
+        shots_load = [one_shot("load", yaml_path, pgm) for _ in range(5)]
+        shots_bare = [one_shot("bare", yaml_path, pgm) for _ in range(5)]
+        print(
+            f"load, once per fresh process (as a CLI call): load_map {min(shots_load) * 1e3:.1f} ms, "
+            f"bare Pillow+numpy {min(shots_bare) * 1e3:.1f} ms: ratio {min(shots_load) / min(shots_bare):.2f}"
+        )
 
     # 1. fill vs the seed's deque fill, same process, same free mask and seed cell
     m = load_map(yaml_path)
     s = seed_cell(m, x, y)
     assert s is not None
-    fill_vs_seed(free_cells(m), s)
+    if "fill" in parts:
+        fill_vs_seed(free_cells(m), s)
 
     # 4. peak memory of keepout make above the loaded map
-    gc.collect()
-    tracemalloc.start()
-    base = tracemalloc.get_traced_memory()[0]
-    result = make_keepout(m, x, y)
-    write_mask(result.allowed, m, folder / "mem_keepout.yaml")
-    del result
-    peak = tracemalloc.get_traced_memory()[1] - base
-    tracemalloc.stop()
-    print(
-        f"memory: keepout make peak {peak / 1e6:.1f} MB above the loaded map = {peak / cells:.2f} bytes/cell "
-        f"(target <= 6: {verdict(peak / cells <= 6)})"
-    )
+    if "memory" in parts:
+        import scipy.ndimage  # noqa: F401 - its module objects are not memory per cell: import before tracing
+
+        # first, before anything has been freed into the heap: resident memory, the OS's view
+        rss = rss_peak_above(lambda: write_mask(make_keepout(m, x, y).allowed, m, folder / "rss_keepout.yaml"))
+
+        gc.collect()
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+        result = make_keepout(m, x, y)
+        write_mask(result.allowed, m, folder / "mem_keepout.yaml")
+        del result
+        peak = tracemalloc.get_traced_memory()[1] - base
+        tracemalloc.stop()
+        print(
+            f"memory: keepout make peak {peak / 1e6:.1f} MB above the loaded map = {peak / cells:.2f} bytes/cell "
+            f"(target <= 6: {verdict(peak / cells <= 6)})"
+        )
+        if rss is not None:
+            print(f"memory cross-check: resident set high-water mark {rss / cells:.2f} bytes/cell above the loaded map")
 
     # 2. whole command vs the seed's whole snippet as a script
-    script = folder / "seed_keepout.py"
-    script.write_text(
-        SEED_SCRIPT.format(
-            pgm=pgm,
-            ox=ORIGIN[0],
-            oy=ORIGIN[1],
-            x=x,
-            y=y,
-            out_pgm=folder / "seed_keepout.pgm",
-            out_yaml=folder / "seed_keepout.yaml",
+    if "command" in parts:
+        script = folder / "seed_keepout.py"
+        script.write_text(
+            SEED_SCRIPT.format(
+                pgm=pgm,
+                ox=ORIGIN[0],
+                oy=ORIGIN[1],
+                x=x,
+                y=y,
+                out_pgm=folder / "seed_keepout.pgm",
+                out_yaml=folder / "seed_keepout.yaml",
+            )
         )
-    )
-    env_py = sys.executable
-    cmd = [
-        env_py,
-        "-m",
-        "mapkeeper",
-        "keepout",
-        "make",
-        str(yaml_path),
-        "--from",
-        repr(x),
-        repr(y),
-        "-o",
-        str(folder / "building_keepout.yaml"),
-    ]
-    t_cmd = best_of(3, lambda: subprocess.run(cmd, check=True, cwd=REPO, capture_output=True))
-    t0 = time.perf_counter()
-    out = subprocess.run([env_py, str(script)], check=True, capture_output=True, text=True)
-    t_script = time.perf_counter() - t0
-    same_file = (folder / "seed_keepout.pgm").read_bytes() == (folder / "building_keepout.pgm").read_bytes()
-    print(
-        f"command: mapkeeper keepout make {t_cmd:.2f} s, seed snippet as a script {t_script:.1f} s "
-        f"({out.stdout.strip()}; same mask bytes: {same_file}): {t_script / t_cmd:.0f}x "
-        f"(target >= 10x: {verdict(t_script / t_cmd >= 10)})"
-    )
+        env_py = sys.executable
+        cmd = [
+            env_py,
+            "-m",
+            "mapkeeper",
+            "keepout",
+            "make",
+            str(yaml_path),
+            "--from",
+            repr(x),
+            repr(y),
+            "-o",
+            str(folder / "building_keepout.yaml"),
+        ]
+        t_cmd = best_of(3, lambda: subprocess.run(cmd, check=True, cwd=REPO, capture_output=True))
+        t0 = time.perf_counter()
+        out = subprocess.run([env_py, str(script)], check=True, capture_output=True, text=True)
+        t_script = time.perf_counter() - t0
+        same_file = (folder / "seed_keepout.pgm").read_bytes() == (folder / "building_keepout.pgm").read_bytes()
+        print(
+            f"command: mapkeeper keepout make {t_cmd:.2f} s, seed snippet as a script {t_script:.1f} s "
+            f"({out.stdout.strip()}; same mask bytes: {same_file}): {t_script / t_cmd:.0f}x "
+            f"(target >= 10x: {verdict(t_script / t_cmd >= 10)})"
+        )
     tmp_ctx.cleanup()
     return 0
 

@@ -50,9 +50,9 @@ class Raster:
     alpha: np.ndarray | None
     maxval: int
     kind: str  # human description, e.g. "PGM P5 8-bit gray"
-    # The samples of an 8-bit gray image as one contiguous buffer (image order), so that a
-    # 256-entry table can be applied with bytes.translate: one C pass, no index arrays.
-    buffer: bytes | bytearray | None = None
+    # The samples of an 8-bit gray image as bytes when the decoder produced them that way
+    # (saves a copy when a 256-entry table is applied with bytes.translate).
+    buffer: bytes | None = None
 
     @property
     def height(self) -> int:
@@ -104,7 +104,7 @@ _HEADER_READ = 65536  # comment lines longer than this in a PNM header are not s
 
 
 def _read_pnm(path: Path) -> Raster:
-    """8-bit P5 straight into one buffer (header parsed from the first bytes); the rest via _parse_pnm."""
+    """8-bit P5 read straight into a numpy array after its header; other PNM kinds via _parse_pnm."""
     with path.open("rb") as f:
         head = f.read(_HEADER_READ)
         m = _PNM_HEADER.match(head)
@@ -114,16 +114,10 @@ def _read_pnm(path: Path) -> Raster:
         if width <= 0 or height <= 0 or int(m.group(4)) < 1:
             return _parse_pnm(head, path)
         need = width * height
-        buf = bytearray(need)
-        view = memoryview(buf)
-        start = m.end()
-        have = min(need, len(head) - start)
-        view[:have] = head[start : start + have]
-        while have < need:
-            got = f.readinto(view[have:])
-            if not got:
-                break
-            have += got
+        f.seek(m.end())
+        # numpy's allocation (huge pages for big arrays) filled by one read
+        samples = np.fromfile(f, dtype=np.uint8, count=need)
+        have = int(samples.size)
     if have < need:
         raise MapFileError(
             f"truncated P5 image: header says {width}x{height} ({need} bytes of pixels) "
@@ -131,11 +125,11 @@ def _read_pnm(path: Path) -> Raster:
             path=path,
         )
     maxval = int(m.group(4))
-    samples = np.frombuffer(buf, dtype=np.uint8).reshape(height, width)
+    samples = samples.reshape(height, width)
     if maxval != 255 and int(samples.max()) > maxval:
         raise MapFileError(f"P5 image has a sample above its maxval {maxval}", path=path)
     note = "" if maxval == 255 else f" maxval {maxval}"
-    return Raster(samples, None, maxval, f"PGM P5 8-bit gray{note}", buf)
+    return Raster(samples, None, maxval, f"PGM P5 8-bit gray{note}")
 
 
 def _parse_pnm(buf: bytes, path: Path) -> Raster:

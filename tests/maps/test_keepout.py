@@ -366,3 +366,27 @@ def test_fill_with_more_components_than_uint16_labels() -> None:
     allowed = flood_fill(free, (0, 5))
     assert int(allowed.sum()) == 600
     assert int(flood_fill(free, (10, 10)).sum()) == 1
+
+
+def test_make_never_overwrites_the_map(tmp_path: Path) -> None:
+    shutil.copy(EXAMPLE, tmp_path / "m.yaml")
+    shutil.copy(REPO / "maps" / "example_room.pgm", tmp_path / "example_room.pgm")
+    before = (tmp_path / "m.yaml").read_bytes()
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", "-0.17", "0.07", "-o", tmp_path / "m.yaml")
+    assert r.code == 2 and "would overwrite the map's own file" in r.err
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", "-0.17", "0.07", "-o", tmp_path / "example_room.yaml")
+    assert r.code == 2
+    assert (tmp_path / "m.yaml").read_bytes() == before
+    assert (tmp_path / "example_room.pgm").read_bytes() == (REPO / "maps" / "example_room.pgm").read_bytes()
+
+
+@pytest.mark.parametrize(("mode", "negate"), [("scale", 0), ("scale", 1), ("trinary", 0), ("trinary", 1), ("raw", 0)])
+def test_mask_loads_as_keepout_100_allowed_0_in_every_mode(tmp_path: Path, mode: str, negate: int) -> None:
+    m = load_map(EXAMPLE)
+    allowed = make_keepout(m, *HOME).allowed
+    opts = MaskOptions(mode=mode, negate=negate)  # type: ignore[arg-type]
+    y, _ = write_mask(allowed, m, tmp_path / "k.yaml", options=opts)
+    mask = load_map(y)
+    assert (mask.mode, mask.negate) == (mode, bool(negate))
+    assert np.array_equal(mask.data[::-1] == 0, allowed)
+    assert np.array_equal(mask.data[::-1] == 100, ~allowed)
