@@ -1,0 +1,225 @@
+"""Wiring of the robot-side processes: spec -> store, backend, event source, runner.
+
+``mapkeeper supervise`` and ``mapkeeper mapper`` call :func:`supervise` and :func:`first_map`. The
+backend is the simulator when ``--sim`` is given or the spec says ``services.supervisor_backend: sim``
+(test robots without ROS 2), else rclpy (:mod:`.ros2`, imported only then).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from mapkeeper.components.backend import Pose
+from mapkeeper.components.mapper import FirstMap, preflight, run_session
+from mapkeeper.components.notify import Notifier
+from mapkeeper.components.posememory import start_pose
+from mapkeeper.components.runner import Runner
+from mapkeeper.components.supervisor import Boot, Policy, Supervisor
+from mapkeeper.errors import CheckFailed, StoreError
+from mapkeeper.schema.loader import LoadedSpec
+from mapkeeper.store import MapStore
+
+__all__ = ["SimOptions", "first_map", "supervise", "with_maps_dir"]
+
+log = logging.getLogger("mapkeeper.supervisor")
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """How to drive the simulator (ignored with the ROS 2 backend)."""
+
+    speed: float = 1.0
+    control: Path | None = None
+    scenario: Path | None = None
+    world: Path | None = None
+
+
+def with_maps_dir(loaded: LoadedSpec, maps_dir: Path | None) -> LoadedSpec:
+    """The spec with ``maps.directory`` replaced (tests cannot write /home/<user>/maps)."""
+    if maps_dir is None:
+        return loaded
+    spec = loaded.spec
+    maps = spec.maps.model_copy(update={"directory": str(Path(maps_dir).resolve())})
+    return dataclasses.replace(loaded, spec=spec.model_copy(update={"maps": maps}))
+
+
+def _store(loaded: LoadedSpec) -> MapStore:
+    store = MapStore.from_spec(loaded)
+    if not store.root.is_dir():
+        raise StoreError("the maps directory does not exist (maps.directory in the spec)", path=store.root)
+    return store
+
+
+def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
+    """Run the supervisor until SIGTERM / SIGINT (or the sim's ``stop``); 0 on a clean stop."""
+    spec = loaded.spec
+    store = _store(loaded)
+    maps_dir = store.root
+    pose, source_name = start_pose(maps_dir, spec.maps.last_pose, spec.maps.home_pose)
+    kept = str(maps_dir / spec.maps.kept)
+    notifier = Notifier()
+    use_sim = sim or spec.services.supervisor_backend == "sim"
+    log.info(
+        "mapkeeper supervise: robot %s, maps %s, backend %s, notify via %s",
+        spec.robot.name,
+        maps_dir,
+        "sim" if use_sim else "ros2",
+        notifier.backend,
+    )
+    core = Supervisor(Policy.from_spec(spec))
+    if use_sim:
+        from mapkeeper.components.sim import SimParams, SimSlamToolbox
+        from mapkeeper.components.simdrive import SimDrive, load_world, parse_scenario
+
+        robot = load_world(sim_options.world, pose)
+        seed = spec.slam.start_order == "seed" and Path(kept + ".posegraph").exists()
+        node = SimSlamToolbox(
+            robot,
+            SimParams.from_spec(spec),
+            node="map_and_localization",
+            map_file_name=kept if seed else None,
+            map_start_pose=pose if seed else None,
+        )
+        drive = SimDrive(
+            robot,
+            node,
+            start_t=time.time(),
+            speed=sim_options.speed,
+            control=sim_options.control,
+            scenario=parse_scenario(sim_options.scenario) if sim_options.scenario else None,
+            world_file=sim_options.world,
+        )
+        runner = Runner(
+            core=core,
+            backend=node,
+            source=drive,
+            store=store,
+            pose_path=maps_dir / spec.maps.last_pose,
+            notifier=notifier,
+        )
+        drive.status_provider = lambda: runner.last_status or core.status()
+        source_close: Callable[[], None] = drive.close
+    else:
+        from mapkeeper.components.ros2 import Ros2Slam
+
+        ros = Ros2Slam(spec)
+        runner = Runner(
+            core=core, backend=ros, source=ros, store=store, pose_path=maps_dir / spec.maps.last_pose, notifier=notifier
+        )
+        source_close = ros.close
+    runner.install_signals()
+    try:
+        return runner.run(Boot(runner.source.clock(), pose, source_name, kept))
+    finally:
+        source_close()
+        log.info("mapkeeper supervise: stopped")
+
+
+def first_map(
+    loaded: LoadedSpec,
+    *,
+    sim: bool,
+    sim_options: SimOptions,
+    say: Callable[[str], None],
+    systemctl: str = "systemctl",
+    pgrep: str = "pgrep",
+    wait_s: float = 60.0,
+) -> FirstMap:
+    """The first-map session (see :mod:`.mapper`)."""
+    spec = loaded.spec
+    store = _store(loaded)
+    stop = {"flag": False}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop["flag"] = True
+
+    use_sim = sim or spec.services.supervisor_backend == "sim"
+    if use_sim:
+        from mapkeeper.components.sim import SimParams, SimSlamToolbox
+        from mapkeeper.components.simdrive import SimDrive, load_world, parse_scenario
+
+        robot = load_world(sim_options.world, Pose(0.0, 0.0, 0.0))
+        problems = preflight(
+            navigation_unit=spec.services.navigation, plugged=robot.plugged, systemctl=systemctl, pgrep=pgrep
+        )
+        if problems:
+            raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))
+        node = SimSlamToolbox(robot, SimParams.from_spec(spec), node="async")
+        drive = SimDrive(
+            robot,
+            node,
+            start_t=time.time(),
+            speed=sim_options.speed,
+            control=sim_options.control,
+            scenario=parse_scenario(sim_options.scenario) if sim_options.scenario else None,
+            world_file=sim_options.world,
+        )
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        try:
+            return run_session(
+                backend=node, source=drive, store=store, should_stop=lambda: stop["flag"], say=say, wait_s=wait_s
+            )
+        finally:
+            drive.close()
+    return _first_map_ros2(loaded, store, say=say, systemctl=systemctl, pgrep=pgrep, wait_s=wait_s)
+
+
+def _first_map_ros2(
+    loaded: LoadedSpec, store: MapStore, *, say: Callable[[str], None], systemctl: str, pgrep: str, wait_s: float
+) -> FirstMap:
+    """On the robot: ros2 launch <package> slam.launch.py, our rclpy client beside it."""
+    import subprocess
+
+    from mapkeeper.components.ros2 import Ros2Slam
+    from mapkeeper.components.supervisor import DriverState
+
+    spec = loaded.spec
+    # slam.launch.py does not remap the mapping node's pose topic (only nav.launch.py does)
+    ros = Ros2Slam(spec, node_name="mapkeeper_mapper", pose_topic="/pose")
+    launch: subprocess.Popen[bytes] | None = None
+    stop = {"flag": False}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop["flag"] = True
+
+    try:
+        plugged: bool | None = None
+        deadline = time.monotonic() + 5.0
+        while plugged is None and time.monotonic() < deadline:
+            for ev in ros.poll(0.5):
+                if isinstance(ev, DriverState):
+                    plugged = ev.plugged
+        if plugged is None:
+            say(f"warning: no driver state on {spec.topics.driver_state} within 5 s: cannot tell if plugged in")
+        problems = preflight(
+            navigation_unit=spec.services.navigation, plugged=plugged, systemctl=systemctl, pgrep=pgrep
+        )
+        if problems:
+            raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))
+        # the foreground child gets our SIGINT too; we stop it by PID afterwards either way
+        launch = subprocess.Popen(["ros2", "launch", spec.robot.package, "slam.launch.py"], start_new_session=True)
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        if not ros.transform_ready(wait_s):
+            raise CheckFailed(f"no {spec.frames.map} -> {spec.frames.base} transform within {wait_s:.0f} s")
+        return run_session(
+            backend=ros, source=ros, store=store, should_stop=lambda: stop["flag"], say=say, wait_s=wait_s
+        )
+    finally:
+        if launch is not None and launch.poll() is None:
+            os.killpg(launch.pid, signal.SIGINT)
+            try:
+                launch.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(launch.pid, signal.SIGTERM)
+                launch.wait(timeout=10)
+        ros.close()

@@ -1,0 +1,89 @@
+"""The slam_toolbox interface the supervisor and the mapper need, as a protocol.
+
+Two implementations: :class:`mapkeeper.components.ros2.Ros2Slam` (rclpy service clients, robot only) and
+:class:`mapkeeper.components.sim.SimSlamToolbox` (the 2.6.10 simulator). Calls raise
+:class:`~mapkeeper.errors.SlamError` when the service is missing or does not answer; result codes are
+returned as slam_toolbox sends them, because a 0 from serialize_map proves nothing (in localization mode
+it writes no file yet answers 0) and the caller must check the files.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+__all__ = ["GraphSize", "MatchType", "Pose", "SlamBackend"]
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A pose in the map frame: metres and radians (always floats, as slam_toolbox's parameters need)."""
+
+    x: float
+    y: float
+    yaw: float
+
+    def distance_to(self, other: Pose) -> float:
+        """Euclidean distance in metres."""
+        return math.hypot(self.x - other.x, self.y - other.y)
+
+    def turn_to(self, other: Pose) -> float:
+        """Absolute heading difference in radians, wrapped to [0, pi]."""
+        return abs(wrap_angle(other.yaw - self.yaw))
+
+    def as_list(self) -> list[float]:
+        """``[x, y, yaw]`` as floats (map_start_pose's shape)."""
+        return [float(self.x), float(self.y), float(self.yaw)]
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+class MatchType(enum.IntEnum):
+    """DeserializePoseGraph.match_type of slam_toolbox 2.6.10."""
+
+    START_AT_FIRST_NODE = 1
+    START_AT_GIVEN_POSE = 2
+    LOCALIZE_AT_POSE = 3
+
+
+@dataclass(frozen=True)
+class GraphSize:
+    """What the running node says about its graph; ``nodes`` is None when it cannot tell (yet)."""
+
+    nodes: int | None
+
+
+class SlamBackend(Protocol):
+    """The calls the supervisor makes on slam_toolbox (services under /slam_toolbox/)."""
+
+    def set_localization_mode(self, localization: bool) -> None:
+        """set_localization_mode (std_srvs/SetBool): true = localization, false = mapping."""
+
+    def deserialize_map(self, filename: str, match_type: MatchType, pose: Pose) -> None:
+        """deserialize_map: the response is empty; a failed read is only logged by the node."""
+
+    def serialize_map(self, filename: str) -> int:
+        """serialize_map (filename without extension): 0 ok, 255 write failed."""
+        ...
+
+    def save_map(self, name: str) -> int:
+        """save_map (map_saver_cli -f NAME): 0 ok, 1 no map yet, 255 failure; absent in localization."""
+        ...
+
+    def graph_size(self) -> GraphSize:
+        """The node count of the running graph (graph_visualization markers on ROS 2)."""
+        ...
+
+    def publish_initial_pose(self, pose: Pose) -> None:
+        """Publish /initialpose (heard only after set_localization_mode(true))."""
+
+    def publish_status(self, record: dict[str, object]) -> None:
+        """Publish the status record (std_msgs/String JSON on the spec's status topic)."""

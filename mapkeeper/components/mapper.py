@@ -1,0 +1,198 @@
+"""The first-map session of the seed (chapter 17): preflight, map, and on stop keep the result.
+
+1. Preflight: the navigation unit is stopped (it runs its own slam_toolbox under the same name), no
+   second slam_toolbox process runs (``pgrep``; the seed's background mapper ignored ``pkill -INT``),
+   and the robot is not plugged in (a charger or stand records motion that did not happen).
+2. The mapping node runs with the generated slam.yaml (``ros2 launch <package> slam.launch.py`` on the
+   robot, the simulator's async node with ``--sim``).
+3. Wait for /map and the map -> base_link transform: the chain is complete.
+4. On stop (SIGINT / SIGTERM): serialize_map + save_map into a staging folder in the maps directory,
+   verify the pair and the image, then make them the original ``<maps.original>.*`` (never over an
+   existing original: then the folder is kept for ``mapkeeper maps commit-remap``), install it as the
+   kept graph when there is none yet (install_live_map.sh's rule: never overwrite), and print the map's
+   statistics in the seed's format.
+
+The probes are injectable (``systemctl`` / ``pgrep`` executables) so tests can play a running unit.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import shutil
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mapkeeper.components.backend import Pose, SlamBackend
+from mapkeeper.components.runner import EventSource
+from mapkeeper.components.supervisor import DriverState, MapMessage, PoseEstimate
+from mapkeeper.errors import CheckFailed, SlamError
+from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.store import MapStore
+
+__all__ = ["FirstMap", "preflight", "run_session", "save_first_map"]
+
+log = logging.getLogger("mapkeeper.mapper")
+
+SLAM_PROCESS_PATTERN = "slam_toolbox_node"
+"""pgrep -f pattern: every slam_toolbox executable ends in _slam_toolbox_node."""
+
+
+def preflight(
+    *, navigation_unit: str, plugged: bool | None, systemctl: str = "systemctl", pgrep: str = "pgrep"
+) -> list[str]:
+    """Why a first-map session must not start now (empty when it may)."""
+    problems: list[str] = []
+    try:
+        active = subprocess.run(
+            [systemctl, "is-active", "--quiet", f"{navigation_unit}.service"], check=False, capture_output=True
+        )
+        if active.returncode == 0:
+            problems.append(
+                f"{navigation_unit} is running: it runs its own slam_toolbox under the same name; "
+                f"stop it first: sudo systemctl stop {navigation_unit}"
+            )
+    except FileNotFoundError:
+        log.warning("%s not found: cannot tell whether %s runs", systemctl, navigation_unit)
+    try:
+        r = subprocess.run([pgrep, "-af", SLAM_PROCESS_PATTERN], check=False, capture_output=True, text=True)
+        others = [ln for ln in r.stdout.splitlines() if ln.strip() and ln.split()[0] != str(os.getpid())]
+        if r.returncode == 0 and others:
+            problems.append(
+                "another slam_toolbox runs (" + "; ".join(others[:3]) + "): stop it by PID with kill -TERM "
+                "(a mapper started in the background ignores pkill -INT)"
+            )
+    except FileNotFoundError:
+        log.warning("%s not found: cannot tell whether another slam_toolbox runs", pgrep)
+    if plugged:
+        problems.append(
+            "the robot is plugged in (charger or stand): mapping there records motion that did not happen; "
+            "unplug it and put it on the floor"
+        )
+    return problems
+
+
+@dataclass(frozen=True)
+class FirstMap:
+    """Where the first map went and what it is."""
+
+    folder: Path
+    original: bool
+    """True when it became ``<maps.original>``; False when it waits in ``folder`` for a remap commit."""
+    installed: bool
+    """True when it was also installed as the kept graph (there was none)."""
+    posegraph_bytes: int
+    data_bytes: int
+    summary: str
+    stats: dict[str, object]
+
+
+_FREE_THRESH_LINE = re.compile(r"^(free_thresh:\s*)0\.25\s*$", re.MULTILINE)
+
+
+def _fix_free_thresh(yaml_path: Path) -> None:
+    """map_saver writes unknown as 205 and free_thresh 0.25: map_server would reload every unknown cell
+    as free (1 - 205/255 = 0.196 < 0.25). The original gets 0.196, so unknown stays unknown."""
+    text = yaml_path.read_text(encoding="utf-8")
+    fixed = _FREE_THRESH_LINE.sub(lambda m: m.group(1) + "0.196", text)
+    if fixed != text:
+        atomic_write_text(yaml_path, fixed)
+        log.info("%s: free_thresh 0.25 -> 0.196 (map_saver's 205 'unknown' would reload as free)", yaml_path.name)
+
+
+def save_first_map(store: MapStore, backend: SlamBackend, *, started_ns: int) -> FirstMap:
+    """Serialize + save into a staging folder, verify, and keep it as the original (see module doc)."""
+    from mapkeeper.maps import format_summary, load_map, map_stats
+
+    name = store.original
+    stamp = time.strftime("%Y%m%d_%H%M%S", time.gmtime())
+    stage = store.root / f".mapper-{stamp}"
+    stage.mkdir()
+    try:
+        base = stage / name
+        rc = backend.serialize_map(str(base))
+        if rc != 0:
+            raise SlamError(f"serialize_map answered {rc}: the graph was not written")
+        graph = [base.with_name(f"{name}.posegraph"), base.with_name(f"{name}.data")]
+        for p in graph:
+            # a 0 result proves nothing: the files must exist, be non-empty and be new
+            if not p.is_file() or p.stat().st_size == 0 or p.stat().st_mtime_ns < started_ns:
+                raise SlamError(f"serialize_map answered 0 but {p.name} was not written", path=p)
+        rc = backend.save_map(str(base))
+        if rc != 0:
+            raise SlamError(f"save_map answered {rc}" + (" (no map received yet)" if rc == 1 else ""))
+        yaml_path = base.with_name(f"{name}.yaml")
+        _fix_free_thresh(yaml_path)
+        m = load_map(yaml_path)
+        stats = map_stats(m)
+        summary = format_summary(stats)
+        sizes = (graph[0].stat().st_size, graph[1].stat().st_size)
+        with store.lock("mapkeeper mapper", wait_s=10.0):
+            exists = any((store.root / f"{name}.{ext}").exists() for ext in ("posegraph", "data"))
+            if exists:
+                folder = store.root / f"remap_{stamp}"
+                stage.rename(folder)
+                fsync_dir(store.root)
+                return FirstMap(folder, False, False, *sizes, summary, stats.to_json())
+            # the yaml names its image relatively, so the set moves as it is, the pair last
+            for p in sorted(stage.iterdir(), key=lambda q: q.suffix in (".posegraph", ".data")):
+                p.replace(store.root / p.name)
+            fsync_dir(store.root)
+        stage.rmdir()
+        installed = store.install_first(name)
+        return FirstMap(store.root, True, installed, *sizes, summary, stats.to_json())
+    except BaseException:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+        raise
+
+
+def run_session(
+    *,
+    backend: SlamBackend,
+    source: EventSource,
+    store: MapStore,
+    should_stop: Callable[[], bool],
+    say: Callable[[str], None],
+    wait_s: float = 60.0,
+) -> FirstMap:
+    """Wait for /map and map -> base_link, map until stopped, then keep the first map."""
+    started_ns = time.time_ns()
+    got_map = False
+    pose: Pose | None = None
+    plugged = False
+    deadline = time.monotonic() + wait_s
+    announced = False
+    while True:
+        stop = should_stop() or source.stop_requested
+        for ev in source.poll(0.2):
+            if isinstance(ev, MapMessage):
+                got_map = True
+            elif isinstance(ev, PoseEstimate):
+                pose = ev.pose
+            elif isinstance(ev, DriverState):
+                if ev.plugged and not plugged:
+                    say("warning: plugged in while mapping: stop and unplug; charger motion makes phantom nodes")
+                plugged = ev.plugged
+        if not announced and got_map and pose is not None:
+            announced = True
+            say(
+                f"mapping: /map received; map -> base_link x {pose.x:.3f} y {pose.y:.3f} "
+                f"yaw {pose.yaw * 57.29577951308232:.1f} deg. Drive the room; stop with Ctrl-C to keep the map."
+            )
+        if not announced and time.monotonic() > deadline:
+            missing = [
+                w for w, ok in (("/map", got_map), ("the map -> base_link transform", pose is not None)) if not ok
+            ]
+            raise CheckFailed(
+                f"no {' and no '.join(missing)} within {wait_s:.0f} s: is the base running (scan and odometry)?"
+            )
+        if stop:
+            break
+    if not announced:
+        raise CheckFailed("stopped before /map and map -> base_link arrived: nothing to keep")
+    return save_first_map(store, backend, started_ns=started_ns)

@@ -1,0 +1,626 @@
+"""The supervisor core: events in, decisions out. No ROS, no systemd, no files.
+
+The rules come from the seed's nav_supervisor (set_mapping, keep_map, the plugged-in rule) and from the
+slam_toolbox 2.6.10 traps in FIELD_NOTES.md:
+
+- Localization first. map_and_localization_slam_toolbox_node starts in *mapping* whatever ``mode`` says,
+  and only set_localization_mode(true) creates its /initialpose subscriber, so the very first decision is
+  ``SetMode(localization=True)``; nothing else happens until it succeeded.
+- Start order (``slam.start_order``): ``safe`` = the node started without map_file_name, so after the
+  mode call the kept graph is loaded with deserialize_map(match_type 3 LOCALIZE_AT_POSE, start pose);
+  ``seed`` = the node loaded map_file_name + map_start_pose itself at launch (its first scan already
+  became a permanent node), the supervisor only makes the mode call. Either way the running graph is
+  checked before it is trusted: a failed load leaves a scratch graph of a node or two.
+- Mapping only while the pose is confirmed (fit >= confirm_fit, lost below lost_fit) and the robot is
+  not plugged in (charger or stand: spinning wheels put phantom nodes into the graph); back to
+  localization the moment either stops being true.
+- Saves only in mapping mode (in localization serialize_map writes nothing yet answers 0): after a drive
+  (wheels were on, are off, the robot stood longer than ``stood_s``) and every ``periodic_save_s`` while
+  mapping. Both only when the graph can have changed since the last save (mapping while driving), so an
+  idle robot does not push good versions out of the history.
+- The pose is remembered while confirmed, throttled (not on every scan).
+- Nothing on the hot path: a pose per scan (10 Hz) is a few float operations, /map every 5 s is counted
+  and ignored.
+
+The runner (:mod:`.runner`) executes the returned actions against a backend and the store and feeds the
+results back as events (:class:`ModeResult`, :class:`GraphResult`, :class:`SaveResult`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
+
+from mapkeeper.components.backend import Pose
+
+if TYPE_CHECKING:
+    from mapkeeper.schema.models import RobotSpec
+
+__all__ = [
+    "Action",
+    "Boot",
+    "CheckGraph",
+    "DriverState",
+    "Event",
+    "GraphResult",
+    "LoadGraph",
+    "Log",
+    "MapMessage",
+    "ModeResult",
+    "Policy",
+    "PoseEstimate",
+    "PoseLost",
+    "PublishInitialPose",
+    "PublishStatus",
+    "Ready",
+    "RememberPose",
+    "Save",
+    "SaveResult",
+    "SetMode",
+    "Shutdown",
+    "Stopped",
+    "Supervisor",
+    "Tick",
+]
+
+SaveWhy = Literal["after a drive", "periodic"]
+_STILL_M = 1e-3
+_STILL_RAD = 1e-3
+"""Pose changes below these are numerical noise of a standing robot, not driving."""
+
+
+@dataclass(frozen=True)
+class Policy:
+    """The supervisor's rules as numbers, from the spec's ``slam`` and ``keeping`` sections."""
+
+    start_order: Literal["safe", "seed"] = "safe"
+    confirm_fit: float = 0.7
+    lost_fit: float = 0.5
+    save_after_drive: bool = True
+    stood_s: float = 5.0
+    periodic_save_s: float = 600.0
+    retry_s: float = 2.0
+    """Retry a failed mode call after this many seconds."""
+    reload_retry_s: float = 60.0
+    """Retry loading (safe) or checking (seed) the kept graph after this many seconds."""
+    min_loaded_nodes: int = 2
+    """A running graph with fewer nodes is a scratch map (a failed load), never the kept one."""
+    pose_write_move_m: float = 0.05
+    pose_write_turn_rad: float = 0.05
+    pose_write_interval_s: float = 1.0
+    status_period_s: float = 2.0
+    max_step_m: float = 0.5
+    """A pose jump larger than this between two scans is a relocalization, not driving."""
+
+    @classmethod
+    def from_spec(cls, spec: RobotSpec) -> Policy:
+        """The policy a robot's spec asks for."""
+        k = spec.keeping
+        return cls(
+            start_order=spec.slam.start_order,
+            confirm_fit=float(k.mapping.confirm_fit),
+            lost_fit=float(k.mapping.lost_fit),
+            save_after_drive=k.save_after_drive.enabled,
+            stood_s=float(k.save_after_drive.stood_s),
+            periodic_save_s=float(k.periodic_save_s),
+        )
+
+
+# ----------------------------------------------------------------------------------------------- events
+
+
+@dataclass(frozen=True)
+class Boot:
+    """The process started: where the robot believes it stands and whether a kept graph exists."""
+
+    now: float
+    start_pose: Pose
+    start_source: str
+    kept_graph: str
+    """The kept graph's base path (no extension), as deserialize_map takes it."""
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """slam_toolbox's pose for one processed scan, with the scan's fit score (0..1)."""
+
+    now: float
+    pose: Pose
+    fit: float
+
+
+@dataclass(frozen=True)
+class PoseLost:
+    """Something outside the fit score says the pose is not to be trusted (e.g. a localizer failure)."""
+
+    now: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class DriverState:
+    """The base driver's state: wheels enabled, and its plugged-in belief (a voltage step)."""
+
+    now: float
+    enabled: bool
+    plugged: bool
+
+
+@dataclass(frozen=True)
+class Tick:
+    """A timer tick (about once a second): standing time, periodic saves, retries, status."""
+
+    now: float
+
+
+@dataclass(frozen=True)
+class MapMessage:
+    """/map arrived (every map_update_interval, changed or not). Deliberately carries nothing."""
+
+    now: float
+
+
+@dataclass(frozen=True)
+class ModeResult:
+    """The answer to a :class:`SetMode`."""
+
+    now: float
+    localization: bool
+    ok: bool
+    error: str = ""
+
+
+@dataclass(frozen=True)
+class GraphResult:
+    """The answer to :class:`LoadGraph` / :class:`CheckGraph`: the running graph's node count."""
+
+    now: float
+    ok: bool
+    nodes: int | None = None
+    error: str = ""
+
+
+@dataclass(frozen=True)
+class SaveResult:
+    """The answer to a :class:`Save`: ``ok`` only when the store committed a verified version."""
+
+    now: float
+    why: SaveWhy
+    ok: bool
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class Shutdown:
+    """SIGTERM/SIGINT: stop starting things, leave slam_toolbox in localization, flush the pose."""
+
+    now: float
+
+
+Event = (
+    Boot | PoseEstimate | PoseLost | DriverState | Tick | MapMessage | ModeResult | GraphResult | SaveResult | Shutdown
+)
+
+# ---------------------------------------------------------------------------------------------- actions
+
+
+@dataclass(frozen=True)
+class SetMode:
+    """Call set_localization_mode(localization)."""
+
+    localization: bool
+
+
+@dataclass(frozen=True)
+class LoadGraph:
+    """deserialize_map(filename, LOCALIZE_AT_POSE, pose), then report the running graph's size."""
+
+    filename: str
+    pose: Pose
+
+
+@dataclass(frozen=True)
+class CheckGraph:
+    """Report the running graph's size (seed order: the node loaded the graph itself)."""
+
+
+@dataclass(frozen=True)
+class PublishInitialPose:
+    """Publish /initialpose."""
+
+    pose: Pose
+
+
+@dataclass(frozen=True)
+class Save:
+    """Save through the store's transaction: serialize_map + save_map + commit with the motion since the
+    last save (the growth guards weigh the graph's growth against it)."""
+
+    why: SaveWhy
+    driven_m: float
+    turned_rad: float
+
+
+@dataclass(frozen=True)
+class RememberPose:
+    """Write last_pose.json (atomically)."""
+
+    pose: Pose
+    fit: float
+    now: float
+
+
+@dataclass(frozen=True)
+class PublishStatus:
+    """Publish the status record (and STATUS= to systemd when ``summary`` changed)."""
+
+    record: dict[str, object]
+    summary: str
+
+
+@dataclass(frozen=True)
+class Ready:
+    """READY=1: the first mode call succeeded."""
+
+
+@dataclass(frozen=True)
+class Log:
+    """A decision worth a journal line."""
+
+    level: Literal["info", "warning", "error"]
+    message: str
+
+
+@dataclass(frozen=True)
+class Stopped:
+    """Shutdown finished: the runner may exit."""
+
+
+Action = (
+    SetMode | LoadGraph | CheckGraph | PublishInitialPose | Save | RememberPose | PublishStatus | Ready | Log | Stopped
+)
+
+# ----------------------------------------------------------------------------------------------- core
+
+
+@dataclass
+class _LastSave:
+    t: float
+    why: SaveWhy
+    ok: bool
+    detail: str
+
+
+@dataclass
+class Supervisor:
+    """The state machine. Feed every event to :meth:`handle`; execute the actions it returns in order."""
+
+    policy: Policy
+    state: str = "booting"
+    mode: Literal["unknown", "localization", "mapping"] = "unknown"
+    """What slam_toolbox is known to be in; "unknown" counts as mapping (the node starts in mapping)."""
+    ready_sent: bool = False
+    graph_ok: bool = False
+    confirmed: bool = False
+    plugged: bool = False
+    enabled: bool = False
+    pose: Pose | None = None
+    fit: float | None = None
+    stopping: bool = False
+    map_messages: int = 0
+    work: int = 0
+    """Number of events that produced any action: the hot path must not move it."""
+    _kept_graph: str = ""
+    _start_pose: Pose = field(default_factory=lambda: Pose(0.0, 0.0, 0.0))
+    _start_source: str = "default"
+    _pending_mode: bool | None = None
+    _mode_retry_at: float = 0.0
+    _graph_busy: bool = False
+    _graph_retry_at: float = math.inf
+    _graph_nodes: int | None = None
+    _save_busy: bool = False
+    _dirty: bool = False
+    _driven_m: float = 0.0
+    _turned_rad: float = 0.0
+    _prev_mapping_pose: Pose | None = None
+    _stood_since: float | None = None
+    _periodic_from: float = 0.0
+    _last_save: _LastSave | None = None
+    _pose_written: Pose | None = None
+    _pose_written_t: float = -math.inf
+    _status_t: float = -math.inf
+    _status_key: tuple[object, ...] = ()
+    _summary: str = ""
+    _now: float = 0.0
+    _give_up: bool = False
+
+    # ------------------------------------------------------------------------------------------ entry
+
+    def handle(self, event: Event) -> list[Action]:
+        """Apply one event; return the decisions it causes (usually none on the hot path)."""
+        self._now = event.now
+        out: list[Action] = []
+        if isinstance(event, PoseEstimate):
+            self._on_pose(event, out)
+        elif isinstance(event, MapMessage):
+            self.map_messages += 1
+            return out
+        elif isinstance(event, Tick):
+            pass  # time itself is the news: standing time, periodic saves, retries, status (in _decide)
+        elif isinstance(event, DriverState):
+            self._on_driver(event, out)
+        elif isinstance(event, PoseLost):
+            if self.confirmed:
+                out.append(Log("warning", f"pose lost: {event.reason}"))
+            self.confirmed = False
+        elif isinstance(event, ModeResult):
+            self._on_mode_result(event, out)
+        elif isinstance(event, GraphResult):
+            self._on_graph_result(event, out)
+        elif isinstance(event, SaveResult):
+            self._on_save_result(event, out)
+        elif isinstance(event, Boot):
+            self._on_boot(event, out)
+        elif isinstance(event, Shutdown):
+            self._on_shutdown(out)
+        self._decide(out)
+        if out:
+            self.work += 1
+        return out
+
+    # --------------------------------------------------------------------------------------- handlers
+
+    def _on_boot(self, ev: Boot, out: list[Action]) -> None:
+        self._kept_graph = ev.kept_graph
+        self._start_pose = ev.start_pose
+        self._start_source = ev.start_source
+        self.state = "starting"
+        p = ev.start_pose
+        out.append(
+            Log(
+                "info",
+                f"start ({self.policy.start_order} order): slam_toolbox to localization first; start pose "
+                f"x {p.x:.3f} y {p.y:.3f} yaw {math.degrees(p.yaw):.1f} deg from {ev.start_source}",
+            )
+        )
+
+    def _on_pose(self, ev: PoseEstimate, out: list[Action]) -> None:
+        if not self.graph_ok:
+            # before the kept graph is loaded and checked, the pose is on a scratch map: never trust it
+            return
+        if self.mode == "mapping" and self._prev_mapping_pose is not None:
+            step = self._prev_mapping_pose.distance_to(ev.pose)
+            turn = self._prev_mapping_pose.turn_to(ev.pose)
+            if step <= self.policy.max_step_m and (step > _STILL_M or turn > _STILL_RAD):
+                self._driven_m += step
+                self._turned_rad += turn
+                self._dirty = True
+        self._prev_mapping_pose = ev.pose if self.mode == "mapping" else None
+        self.pose = ev.pose
+        self.fit = ev.fit
+        if ev.fit >= self.policy.confirm_fit:
+            if not self.confirmed:
+                out.append(Log("info", f"pose confirmed (fit {ev.fit:.2f})"))
+            self.confirmed = True
+        elif ev.fit < self.policy.lost_fit:
+            if self.confirmed:
+                out.append(Log("warning", f"pose lost (fit {ev.fit:.2f} < {self.policy.lost_fit})"))
+            self.confirmed = False
+        if self.confirmed and self._pose_due(ev.pose, ev.now):
+            self._pose_written = ev.pose
+            self._pose_written_t = ev.now
+            out.append(RememberPose(ev.pose, ev.fit, ev.now))
+
+    def _pose_due(self, pose: Pose, now: float) -> bool:
+        last = self._pose_written
+        if last is None:
+            return True
+        if now - self._pose_written_t < self.policy.pose_write_interval_s:
+            return False
+        return (
+            last.distance_to(pose) >= self.policy.pose_write_move_m
+            or last.turn_to(pose) >= self.policy.pose_write_turn_rad
+        )
+
+    def _on_driver(self, ev: DriverState, out: list[Action]) -> None:
+        if ev.plugged != self.plugged:
+            out.append(Log("info", "plugged in: no mapping" if ev.plugged else "unplugged"))
+        self.plugged = ev.plugged
+        if self.enabled and not ev.enabled:
+            self._stood_since = ev.now
+        elif ev.enabled:
+            self._stood_since = None
+            if self.mode == "mapping":
+                self._dirty = True
+        self.enabled = ev.enabled
+
+    def _on_mode_result(self, ev: ModeResult, out: list[Action]) -> None:
+        self._pending_mode = None
+        if not ev.ok:
+            self.mode = "unknown" if ev.localization else self.mode
+            if self.stopping:
+                self._give_up = True
+            self._mode_retry_at = ev.now + self.policy.retry_s
+            out.append(
+                Log("error", f"set_localization_mode({str(ev.localization).lower()}) failed: {ev.error}; retrying")
+            )
+            return
+        self.mode = "localization" if ev.localization else "mapping"
+        self._prev_mapping_pose = None
+        if not ev.localization:
+            self._periodic_from = ev.now
+        out.append(
+            Log(
+                "info",
+                "slam_toolbox: localization only"
+                if ev.localization
+                else "slam_toolbox: mapping - the kept map grows with this drive",
+            )
+        )
+        if ev.localization and not self.ready_sent:
+            self.ready_sent = True
+            out.append(Ready())
+            if not self.stopping:
+                self._start_graph(ev.now, out)
+
+    def _start_graph(self, now: float, out: list[Action]) -> None:
+        self._graph_busy = True
+        self.state = "loading"
+        if self.policy.start_order == "safe":
+            out.append(LoadGraph(self._kept_graph, self._start_pose))
+        else:
+            out.append(CheckGraph())
+
+    def _on_graph_result(self, ev: GraphResult, out: list[Action]) -> None:
+        self._graph_busy = False
+        self._graph_nodes = ev.nodes
+        too_small = ev.nodes is not None and ev.nodes < self.policy.min_loaded_nodes
+        if ev.ok and not too_small:
+            self.graph_ok = True
+            self._graph_retry_at = math.inf
+            self.state = "placing"
+            n = "unknown" if ev.nodes is None else str(ev.nodes)
+            out.append(Log("info", f"kept graph running ({n} nodes); waiting for the scan to confirm the pose"))
+            return
+        self.graph_ok = False
+        self.confirmed = False
+        self.state = "no map"
+        self._graph_retry_at = ev.now + self.policy.reload_retry_s
+        why = ev.error or f"the running graph has {ev.nodes} node(s): the load failed and the node maps from scratch"
+        out.append(Log("error", f"kept graph not running: {why}; no mapping, no saves, no pose memory"))
+
+    def _on_save_result(self, ev: SaveResult, out: list[Action]) -> None:
+        self._save_busy = False
+        self._last_save = _LastSave(ev.now, ev.why, ev.ok, ev.detail)
+        self._periodic_from = ev.now
+        if ev.ok:
+            self._dirty = False
+            self._driven_m = 0.0
+            self._turned_rad = 0.0
+            self._stood_since = None
+            out.append(Log("info", f"map kept ({ev.why}): {ev.detail}"))
+        else:
+            # not again for the same standstill: the next drive or the next period retries
+            self._stood_since = None
+            out.append(Log("error", f"map NOT kept ({ev.why}): {ev.detail}"))
+
+    def _on_shutdown(self, out: list[Action]) -> None:
+        if self.stopping:
+            return
+        self.stopping = True
+        self.state = "stopping"
+        out.append(Log("info", "stopping: no new saves; slam_toolbox back to localization"))
+        if self.confirmed and self.pose is not None and self.pose != self._pose_written and self.fit is not None:
+            out.append(RememberPose(self.pose, self.fit, self._now))
+            self._pose_written = self.pose
+
+    # ----------------------------------------------------------------------------------------- policy
+
+    def _want_mapping(self) -> bool:
+        return self.graph_ok and self.confirmed and not self.plugged and not self.stopping
+
+    def _decide(self, out: list[Action]) -> None:
+        now = self._now
+        busy = self._pending_mode is not None or self._save_busy or self._graph_busy
+        if self.state == "booting":
+            return
+        if not busy:
+            want_loc = not self.ready_sent or not self._want_mapping()
+            current_loc = self.mode == "localization"
+            if want_loc != current_loc and now >= self._mode_retry_at and not self._give_up:
+                if self.mode == "mapping" and want_loc and not self.stopping:
+                    why = "plugged in" if self.plugged else "pose not confirmed"
+                    out.append(Log("info", f"back to localization: {why}"))
+                self._pending_mode = want_loc
+                out.append(SetMode(localization=want_loc))
+                busy = True
+        if not busy and not self.stopping and not self.graph_ok and self.ready_sent and now >= self._graph_retry_at:
+            self._start_graph(now, out)
+            busy = True
+        if not busy and not self.stopping and self.mode == "mapping":
+            due = self._save_due(now)
+            if due is not None:
+                self._save_busy = True
+                out.append(Save(due, round(self._driven_m, 3), round(self._turned_rad, 3)))
+        if self.stopping and self._pending_mode is None and (self.mode == "localization" or self._give_up):
+            self._emit_status(out, force=True)
+            out.append(Stopped())
+            return
+        self._update_state()
+        self._emit_status(out, force=False)
+
+    def _save_due(self, now: float) -> SaveWhy | None:
+        if not self._dirty:
+            return None
+        p = self.policy
+        if (
+            p.save_after_drive
+            and not self.enabled
+            and self._stood_since is not None
+            and now - self._stood_since > p.stood_s
+        ):
+            return "after a drive"
+        if now - self._periodic_from >= p.periodic_save_s:
+            return "periodic"
+        return None
+
+    def _update_state(self) -> None:
+        if self.stopping or self.state in ("booting", "starting", "loading", "no map"):
+            return
+        if self.confirmed:
+            self.state = "ready"
+        elif self.state == "ready":
+            self.state = "lost"
+
+    # ----------------------------------------------------------------------------------------- status
+
+    def status(self) -> dict[str, object]:
+        """The status record (the seed's /nav/status shape plus the map-keeping fields)."""
+        pose = None
+        if self.pose is not None:
+            pose = [round(self.pose.x, 3), round(self.pose.y, 3), round(math.degrees(self.pose.yaw), 1)]
+        last = None
+        if self._last_save is not None:
+            s = self._last_save
+            last = {"t": round(s.t, 1), "why": s.why, "ok": s.ok, "result": s.detail}
+        pending: str | None = None
+        if self._dirty and self.mode == "mapping":
+            pending = "after a drive" if self._stood_since is not None else "drive in progress"
+        elif self._dirty:
+            pending = "waiting for mapping mode"
+        return {
+            "state": self.state,
+            "ready": self.confirmed and self.graph_ok,
+            "t": round(self._now, 1),
+            "pose": pose,
+            "fit": None if self.fit is None else round(self.fit, 2),
+            "mapping": self.mode == "mapping",
+            "mode": self.mode,
+            "plugged": self.plugged,
+            "enabled": self.enabled,
+            "graph_nodes": self._graph_nodes,
+            "start": self._start_source,
+            "last_save": last,
+            "save_pending": pending,
+        }
+
+    def _emit_status(self, out: list[Action], *, force: bool) -> None:
+        key = (
+            self.state,
+            self.confirmed,
+            self.mode,
+            self.plugged,
+            self._last_save.t if self._last_save else None,
+            self._graph_nodes,
+        )
+        periodic = self._now - self._status_t >= self.policy.status_period_s
+        if not (force or key != self._status_key or periodic):
+            return
+        self._status_key = key
+        self._status_t = self._now
+        summary = self.state + (", mapping" if self.mode == "mapping" else ", localization")
+        if self._last_save is not None:
+            summary += f", last save {'ok' if self._last_save.ok else 'FAILED'} ({self._last_save.why})"
+        self._summary = summary
+        out.append(PublishStatus(self.status(), summary))
