@@ -363,8 +363,8 @@ class SimSlamToolbox:
             add = True
         else:
             add = (
-                last.distance_to(odom) >= self.params.minimum_travel_distance
-                or last.turn_to(odom) >= self.params.minimum_travel_heading
+                last.distance_to(odom) >= self.params.minimum_travel_distance - 1e-9
+                or last.turn_to(odom) >= self.params.minimum_travel_heading - 1e-9
             )
         if not add:
             return

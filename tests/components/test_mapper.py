@@ -1,0 +1,97 @@
+"""`mapkeeper mapper --sim`: preflight, the mapping session as a real process, the original in the store."""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+
+from mapkeeper.components.mapper import preflight
+from tests.components.conftest import store_of, write_spec
+from tests.components.simctl import SimProcess, short_dir
+from tests.helpers import build_file_tree, run_cli
+
+
+def fake_tool(folder: Path, name: str, script: str) -> Path:
+    build_file_tree(folder, {name: "#!/bin/sh\n" + script + "\n"})
+    p = folder / name
+    p.chmod(0o755)
+    return p
+
+
+def test_preflight_refuses_running_navigation_a_second_slam_and_the_charger(tmp_path: Path) -> None:
+    active = fake_tool(tmp_path, "systemctl", 'test "$3" = rosorin-nav.service && exit 0; exit 3')
+    busy = fake_tool(tmp_path, "pgrep", 'echo "4242 /opt/ros/humble/lib/slam_toolbox/async_slam_toolbox_node"')
+    problems = preflight(navigation_unit="rosorin-nav", plugged=True, systemctl=str(active), pgrep=str(busy))
+    assert len(problems) == 3
+    assert "rosorin-nav is running" in problems[0] and "systemctl stop rosorin-nav" in problems[0]
+    assert "4242" in problems[1] and "kill -TERM" in problems[1]
+    assert "plugged in" in problems[2]
+    idle = fake_tool(tmp_path, "idle", "exit 1")
+    assert preflight(navigation_unit="rosorin-nav", plugged=False, systemctl=str(idle), pgrep=str(idle)) == []
+
+
+def test_mapper_cli_refuses_while_navigation_runs(tmp_path: Path) -> None:
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    spec = write_spec(tmp_path, maps)
+    active = fake_tool(tmp_path, "systemctl", "exit 0")
+    r = run_cli("mapper", "--spec", spec, "--sim", env={"MAPKEEPER_SYSTEMCTL": str(active)}, timeout=60)
+    assert r.code == 1
+    assert "preflight refused" in r.err and "sudo systemctl stop rosorin-nav" in r.err
+    assert list(maps.iterdir()) == [], "nothing written"
+
+
+def run_mapper(tmp_path: Path, maps: Path, spec: Path) -> tuple[int, str, str]:
+    idle = fake_tool(tmp_path, "idle", "exit 1")
+    p = SimProcess(
+        "mapper",
+        spec,
+        maps,
+        sock_dir=short_dir(),
+        env={"MAPKEEPER_SYSTEMCTL": str(idle), "MAPKEEPER_PGREP": str(idle)},
+        extra=("--json",),
+    )
+    try:
+        p.run("speed 0", "enable")
+        for _ in range(4):
+            p.run("drive 0.2 0 10", "drive 0 0.8 1.9635")
+        p.run("disable", "wait 6")
+        assert p.sim()["nodes"] > 40
+        p.proc.send_signal(signal.SIGINT)
+        code = p.proc.wait(timeout=120)
+        assert p.proc.stdout is not None
+        out = p.proc.stdout.read().decode()
+        return code, out, p.output()
+    finally:
+        p.close()
+
+
+def test_a_first_map_session_keeps_the_original_and_installs_the_kept_graph(tmp_path: Path) -> None:
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    spec = write_spec(tmp_path, maps)
+    code, out, err = run_mapper(tmp_path, maps, spec)
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["original"] is True and doc["installed"] is True
+    assert doc["summary"].startswith("map ") and " cells = " in doc["summary"] and "occupied" in doc["summary"]
+    assert doc["stats"]["unknown"] > 0, "free_thresh 0.196: map_saver's 205 stays unknown"
+    for ext in ("posegraph", "data", "pgm", "yaml"):
+        assert (maps / f"room_20260928.{ext}").is_file()
+    assert doc["posegraph_bytes"] == (maps / "room_20260928.posegraph").stat().st_size
+    assert "mapping: /map received" in err
+    store = store_of(maps)
+    kept = store.kept_version()
+    assert kept is not None and kept.why == "first map"
+    assert store.verify() == []
+    assert not [p for p in maps.iterdir() if p.name.startswith(".mapper-")]
+
+    # a second session never overwrites the original: it waits for a remap commit
+    code, out, err = run_mapper(tmp_path, maps, spec)
+    assert code == 0, err
+    doc2 = json.loads(out)
+    assert doc2["original"] is False
+    folder = Path(doc2["folder"])
+    assert folder.name.startswith("remap_") and (folder / "room_20260928.posegraph").is_file()
+    assert store.kept_version() == kept

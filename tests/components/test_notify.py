@@ -1,0 +1,154 @@
+"""systemd integration: READY / WATCHDOG / STATUS on a real NOTIFY_SOCKET, the fallback, the journal."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from mapkeeper.components.notify import Notifier, setup_logging
+from tests.components.conftest import write_spec
+from tests.components.simctl import SimProcess, short_dir
+
+
+@pytest.fixture
+def notify_socket() -> Iterator[tuple[socket.socket, Path]]:
+    d = short_dir()
+    path = d / "notify"
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    s.bind(str(path))
+    s.settimeout(0.2)
+    try:
+        yield s, path
+    finally:
+        s.close()
+
+
+def read_until(s: socket.socket, want: set[str], timeout: float = 60.0) -> list[str]:
+    """Datagrams until every key in ``want`` was seen (polling, generous timeout)."""
+    got: list[str] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            msg = s.recv(4096).decode()
+        except TimeoutError:
+            continue
+        got.extend(msg.split("\n"))
+        if all(any(line.startswith(k) for line in got) for k in want):
+            return got
+    raise TimeoutError(f"saw {got}, wanted {want}")
+
+
+def test_supervise_sends_ready_watchdog_status_and_stops_cleanly(
+    tmp_path: Path, maps_dir: Path, notify_socket: tuple[socket.socket, Path]
+) -> None:
+    s, path = notify_socket
+    spec = write_spec(tmp_path, maps_dir)
+    p = SimProcess(
+        "supervise",
+        spec,
+        maps_dir,
+        sock_dir=path.parent,
+        env={"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "400000"},
+    )
+    try:
+        got = read_until(s, {"READY=1", "WATCHDOG=1", "STATUS="})
+        ready = got.index("READY=1")
+        statuses = [line for line in got if line.startswith("STATUS=")]
+        assert statuses, got
+        assert got.count("WATCHDOG=1") >= 1
+        # the status follows the state: placing/ready, then mapping once the scan confirms the pose
+        more = read_until(s, {"STATUS=ready, mapping"}) if "STATUS=ready, mapping" not in got else []
+        assert any(x.startswith("STATUS=ready, mapping") for x in got + more)
+        assert ready >= 0
+        # the watchdog keeps coming at half WATCHDOG_USEC
+        n = 0
+        deadline = time.monotonic() + 30
+        while n < 3 and time.monotonic() < deadline:
+            with contextlib.suppress(TimeoutError):
+                n += s.recv(4096).decode().split("\n").count("WATCHDOG=1")
+        assert n >= 3
+        p.proc.send_signal(signal.SIGTERM)
+        assert "STOPPING=1" in read_until(s, {"STOPPING=1"})
+        assert p.proc.wait(timeout=60) == 0
+        assert "slam_toolbox back to localization" in p.output()
+    finally:
+        p.close()
+
+
+def test_no_ready_until_the_first_mode_call_succeeded(
+    tmp_path: Path, notify_socket: tuple[socket.socket, Path]
+) -> None:
+    # no maps directory: the process refuses before talking to slam_toolbox, and never says READY
+    s, path = notify_socket
+    spec = write_spec(tmp_path, tmp_path / "nope")
+    from tests.helpers import run_cli
+
+    r = run_cli("supervise", "--spec", spec, "--sim", env={"NOTIFY_SOCKET": str(path)}, timeout=60)
+    assert r.code == 2
+    assert "maps directory does not exist" in r.err
+    assert "Traceback" not in r.err
+    with pytest.raises(TimeoutError):
+        s.recv(4096)
+
+
+def test_socket_fallback_without_systemd_python(
+    notify_socket: tuple[socket.socket, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s, path = notify_socket
+    monkeypatch.setenv("NOTIFY_SOCKET", str(path))
+    monkeypatch.setenv("WATCHDOG_USEC", "30000000")
+    monkeypatch.setenv("WATCHDOG_PID", str(os.getpid()))
+    n = Notifier(use_systemd=False)
+    assert n.backend == "socket"
+    assert n.watchdog_interval_s == 15.0
+    n.ready("placing")
+    assert s.recv(4096) == b"READY=1\nSTATUS=placing"
+    n.status("placing")  # unchanged: not sent again
+    n.status("ready, mapping")
+    assert s.recv(4096) == b"STATUS=ready, mapping"
+    n.watchdog()
+    assert s.recv(4096) == b"WATCHDOG=1"
+
+
+def test_socket_fallback_reaches_an_abstract_socket(monkeypatch: pytest.MonkeyPatch) -> None:
+    name = f"mapkeeper-test-{os.getpid()}"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        s.bind("\0" + name)
+        s.settimeout(5)
+        monkeypatch.setenv("NOTIFY_SOCKET", "@" + name)
+        Notifier(use_systemd=False).watchdog()
+        assert s.recv(4096) == b"WATCHDOG=1"
+
+
+def test_watchdog_for_another_pid_is_not_ours(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("WATCHDOG_USEC", "30000000")
+    monkeypatch.setenv("WATCHDOG_PID", "1")
+    assert Notifier(use_systemd=False).watchdog_interval_s is None
+
+
+def test_logs_go_to_the_journal_only_when_journal_stream_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    root = logging.getLogger()
+    saved = (root.level, list(root.handlers))
+    try:
+        monkeypatch.delenv("JOURNAL_STREAM", raising=False)
+        assert setup_logging() == "stderr"
+        monkeypatch.setenv("JOURNAL_STREAM", "8:12345")
+        assert setup_logging() == "journal"
+        from systemd.journal import JournalHandler
+
+        assert isinstance(root.handlers[0], JournalHandler)
+        logging.getLogger("mapkeeper.test").info("journal.send silently does nothing without journald")
+    finally:
+        for h in list(root.handlers):
+            root.removeHandler(h)
+        root.setLevel(saved[0])
+        for h in saved[1]:
+            root.addHandler(h)

@@ -1,0 +1,236 @@
+"""The slam_toolbox 2.6.10 simulator behaves like FIELD_NOTES.md says the real node does, traps included."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from mapkeeper.components.backend import MatchType, Pose
+from mapkeeper.components.fit import MapIndex, scan_fit
+from mapkeeper.components.sim import ARCHIVE_SIGNATURE, SimGraphError, SimParams, SimRobot, SimSlamToolbox, read_graph
+from mapkeeper.errors import SlamError
+
+SEED_POSEGRAPH = 4016097
+SEED_DATA = 609055
+
+
+def drive(node: SimSlamToolbox, v: float, w: float, seconds: float, *, stand: bool = False) -> None:
+    for _ in range(round(seconds / 0.1)):
+        node.robot.move(v, w, 0.1, on_stand=stand)
+        node.process_scan()
+
+
+def room_loop(node: SimSlamToolbox, laps: int = 1) -> None:
+    """Round the room like the owner's gamepad drive (0.2 m/s, 0.8 rad/s)."""
+    for _ in range(laps):
+        for _ in range(4):
+            drive(node, 0.2, 0.0, 10.0)
+            drive(node, 0.0, 0.8, (math.pi / 2) / 0.8)
+
+
+def make_map(tmp_path: Path, nodes: int = 160) -> tuple[SimSlamToolbox, str]:
+    robot = SimRobot()
+    node = SimSlamToolbox(robot, SimParams(), node="async")
+    while len(node.nodes) < nodes:
+        drive(node, 0.2, 0.1, 1.0)
+    base = str(tmp_path / "room")
+    assert node.serialize_map(base) == 0
+    return node, base
+
+
+def test_starts_in_mapping_and_ignores_initialpose_until_localization(tmp_path: Path) -> None:
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    assert node.mode == "mapping", "2.6.10 starts in mapping whatever `mode` says"
+    node.publish_initial_pose(Pose(1.0, 1.0, 0.0))
+    assert node.ignored_initial_poses == 1
+    assert node.estimate() == Pose(0.0, 0.0, 0.0)
+    node.set_localization_mode(True)
+    node.publish_initial_pose(Pose(1.0, 1.0, 0.0))
+    assert node.ignored_initial_poses == 1
+    assert node.estimate().distance_to(Pose(1.0, 1.0, 0.0)) < 1e-9
+
+
+def test_save_map_is_gone_in_localization_and_back_in_mapping(tmp_path: Path) -> None:
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    node.set_localization_mode(True)
+    with pytest.raises(SlamError, match="not available"):
+        node.save_map(str(tmp_path / "live"))
+    node.set_localization_mode(False)
+    assert node.save_map(str(tmp_path / "live")) == 0
+    assert (tmp_path / "live.pgm").is_file()
+    assert "free_thresh: 0.25" in (tmp_path / "live.yaml").read_text(), "map_saver's 0.25 trap is kept"
+
+
+def test_serialize_in_localization_writes_nothing_yet_answers_zero(tmp_path: Path) -> None:
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    node.set_localization_mode(True)
+    assert node.serialize_map(str(tmp_path / "room")) == 0
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_graph_sizes_match_the_seeds_first_room_map(tmp_path: Path) -> None:
+    _, base = make_map(tmp_path, nodes=160)
+    pg = Path(base + ".posegraph").stat().st_size
+    data = Path(base + ".data").stat().st_size
+    assert abs(pg - SEED_POSEGRAPH) / SEED_POSEGRAPH < 0.02, pg
+    assert abs(data - SEED_DATA) / SEED_DATA < 0.02, data
+    head = Path(base + ".posegraph").read_bytes()[:40]
+    assert head[8:30] == ARCHIVE_SIGNATURE and head[:1] == b"\x16", "22 serialization::archive 17"
+    assert head[30:32] == (17).to_bytes(2, "little")
+
+
+def test_max_laser_range_sizes_the_correlation_grid() -> None:
+    at8 = SimParams(max_laser_range=8.0).grid_bytes()
+    at20 = SimParams(max_laser_range=20.0).grid_bytes()
+    assert 2.8e6 < at8 < 3.3e6
+    assert 15.0e6 < at20 < 18.0e6
+
+
+def test_graph_files_grow_with_the_nodes(tmp_path: Path) -> None:
+    node, base = make_map(tmp_path, nodes=40)
+    small = Path(base + ".posegraph").stat().st_size + Path(base + ".data").stat().st_size
+    drive(node, 0.2, 0.0, 10.0)
+    assert len(node.nodes) == 50
+    assert node.serialize_map(base) == 0
+    big = Path(base + ".posegraph").stat().st_size + Path(base + ".data").stat().st_size
+    assert big - small == 10 * (SimParams().posegraph_node_bytes() + SimParams().data_node_bytes())
+
+
+def test_nodes_follow_minimum_travel_distance_and_heading() -> None:
+    node = SimSlamToolbox(SimRobot(), SimParams(minimum_travel_distance=0.2, minimum_travel_heading=0.3))
+    start = len(node.nodes)
+    drive(node, 0.2, 0.0, 10.0)  # 2 m
+    assert len(node.nodes) - start == 10
+    drive(node, 0.0, 0.3, 10.0)  # 3 rad
+    assert len(node.nodes) - start == 20
+    drive(node, 0.0, 0.0, 30.0)  # standing adds nothing
+    assert len(node.nodes) - start == 20
+
+
+def test_spinning_wheels_on_a_stand_add_phantom_nodes() -> None:
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    drive(node, 0.0, 0.8, 10.0, stand=True)
+    phantom = [n for n in node.nodes if n.phantom]
+    assert len(phantom) >= 25, "ten seconds of spinning wheels put phantom nodes into the graph"
+    assert node.robot.truth == Pose(0.0, 0.0, 0.0)
+
+
+def test_a_failed_deserialize_only_logs_and_leaves_a_tiny_scratch_graph(tmp_path: Path) -> None:
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    node.set_localization_mode(True)
+    node.deserialize_map(str(tmp_path / "missing"), MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    assert any("failed to load" in line for line in node.logs)
+    assert node.graph_size().nodes == 1, "the node's first scan: a scratch graph"
+
+
+def test_a_truncated_or_mismatched_pair_does_not_load(tmp_path: Path) -> None:
+    node, base = make_map(tmp_path, nodes=20)
+    pg = Path(base + ".posegraph")
+    blob = pg.read_bytes()
+    pg.write_bytes(blob[: len(blob) // 2])
+    with pytest.raises(SimGraphError, match=r"truncated|input stream"):
+        read_graph(base, node.params)
+    pg.write_bytes(blob)
+    read_graph(base, node.params)
+    data = Path(base + ".data").read_bytes()
+    drive(node, 0.2, 0.0, 2.0)
+    node.serialize_map(base)
+    Path(base + ".data").write_bytes(data)  # an older .data beside a newer .posegraph
+    with pytest.raises(SimGraphError, match=r"same save|truncated"):
+        read_graph(base, node.params)
+
+
+def test_a_crash_while_serializing_truncates_the_graph_in_place(tmp_path: Path) -> None:
+    node, base = make_map(tmp_path, nodes=30)
+    node.crash_next_serialize = True
+    with pytest.raises(SlamError, match="died"):
+        node.serialize_map(base)
+    assert node.dead
+    with pytest.raises(SimGraphError):
+        read_graph(base, node.params)
+    with pytest.raises(SlamError):
+        node.set_localization_mode(True)
+
+
+def test_safe_order_load_at_pose_localizes_without_a_new_node(tmp_path: Path) -> None:
+    _, base = make_map(tmp_path, nodes=50)
+    robot = SimRobot(truth=Pose(0.5, 0.2, 0.1))
+    node = SimSlamToolbox(robot, SimParams())
+    node.set_localization_mode(True)
+    node.deserialize_map(base, MatchType.LOCALIZE_AT_POSE, Pose(0.55, 0.15, 0.12))
+    assert len(node.nodes) == 50
+    r = node.process_scan()
+    assert r is not None
+    pose, fit = r
+    assert fit > 0.8
+    assert pose.distance_to(robot.truth) < 1e-6, "the matcher pulls the estimate onto the truth"
+    assert len(node.nodes) == 50, "localization adds no permanent node"
+
+
+def test_safe_order_with_a_wrong_start_pose_gives_a_low_fit_and_no_damage(tmp_path: Path) -> None:
+    _, base = make_map(tmp_path, nodes=50)
+    robot = SimRobot(truth=Pose(0.5, 0.2, 0.1))
+    node = SimSlamToolbox(robot, SimParams())
+    node.set_localization_mode(True)
+    node.deserialize_map(base, MatchType.LOCALIZE_AT_POSE, Pose(1.5, -1.0, 1.0))
+    r = node.process_scan()
+    assert r is not None
+    assert r[1] < 0.5
+    assert not any(n.spoiled for n in node.nodes)
+
+
+def test_seed_order_first_scan_becomes_a_permanent_node_spoiled_by_a_wrong_pose(tmp_path: Path) -> None:
+    _, base = make_map(tmp_path, nodes=50)
+    good = SimSlamToolbox(SimRobot(truth=Pose(0.5, 0.2, 0.1)), map_file_name=base, map_start_pose=Pose(0.6, 0.1, 0.1))
+    assert len(good.nodes) == 51, "the first scan after loading is a permanent node"
+    assert not good.nodes[-1].spoiled
+    bad = SimSlamToolbox(SimRobot(truth=Pose(0.5, 0.2, 0.1)), map_file_name=base, map_start_pose=Pose(2.0, -1.0, 1.2))
+    assert len(bad.nodes) == 51
+    assert bad.nodes[-1].spoiled, "a wrong start pose spoils the graph (doubled walls) before any call"
+    ignored = SimSlamToolbox(SimRobot(), map_file_name=base)
+    assert len(ignored.nodes) == 1, "map_file_name without map_start_pose is ignored"
+
+
+def test_loop_closures_in_localization_move_nodes_kept_by_the_next_serialize(tmp_path: Path) -> None:
+    _, base = make_map(tmp_path, nodes=50)
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    node.set_localization_mode(True)
+    node.deserialize_map(base, MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    before = [n.pose for n in node.nodes]
+    drive(node, 0.1, 0.05, 30.0)
+    assert node.loop_closure_moves > 0
+    node.set_localization_mode(False)
+    out = str(tmp_path / "next")
+    node.serialize_map(out)
+    after = [n.pose for n in read_graph(out, node.params).nodes[:50]]
+    assert after != before
+
+
+def test_the_scan_fit_confirms_the_right_pose_only(tmp_path: Path) -> None:
+    node, _ = make_map(tmp_path, nodes=60)
+    grid, res, origin = node.occupancy()
+    index = MapIndex.build(grid, res, origin)
+    room = node.params.room
+    here = Pose(0.5, 0.5, 0.3)
+    ranges, inc = [], 2 * math.pi / 360
+    for k in range(360):  # a perfect lidar in the rectangular room
+        a = here.yaw + k * inc
+        c, s = math.cos(a), math.sin(a)
+        hits = []
+        if c > 1e-9:
+            hits.append((room.x1 - here.x) / c)
+        if c < -1e-9:
+            hits.append((room.x0 - here.x) / c)
+        if s > 1e-9:
+            hits.append((room.y1 - here.y) / s)
+        if s < -1e-9:
+            hits.append((room.y0 - here.y) / s)
+        ranges.append(min(hits))
+    kw = {"angle_min": 0.0, "angle_increment": inc, "range_min": 0.12, "range_max": 8.0}
+    right = scan_fit(index, here, ranges, **kw)
+    wrong = scan_fit(index, Pose(1.0, 0.2, 0.6), ranges, **kw)
+    assert right is not None and right > 0.9
+    assert wrong is not None and wrong < 0.5
+    assert scan_fit(index, here, [math.inf] * 10, **kw) is None
