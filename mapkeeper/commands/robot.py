@@ -12,13 +12,32 @@ from mapkeeper.commands._common import add_json, add_spec_option, spec_path
 __all__ = ["register"]
 
 
+def _env_path(value: Path | None, name: str) -> Path | None:
+    if value is not None:
+        return value
+    env = os.environ.get(name, "")
+    return Path(env) if env else None
+
+
 def _sim_options(args: argparse.Namespace) -> Any:
+    """--control/--scenario/--sim-speed/--sim-world, else $MAPKEEPER_SIM_* (a unit drop-in on a test robot
+    can set them without changing the rendered ExecStart)."""
     from mapkeeper.components.app import SimOptions
     from mapkeeper.errors import UsageError
 
-    if args.sim_speed < 0:
-        raise UsageError(f"--sim-speed {args.sim_speed}: must be >= 0 (0 = flat out while a drive or wait runs)")
-    return SimOptions(speed=args.sim_speed, control=args.control, scenario=args.scenario, world=args.sim_world)
+    speed_text = os.environ.get("MAPKEEPER_SIM_SPEED", "1.0") if args.sim_speed is None else str(args.sim_speed)
+    try:
+        speed = float(speed_text)
+    except ValueError:
+        raise UsageError(f"sim speed {speed_text!r} is not a number") from None
+    if speed < 0:
+        raise UsageError(f"sim speed {speed:g}: must be >= 0 (0 = flat out while a drive or wait runs)")
+    return SimOptions(
+        speed=speed,
+        control=_env_path(args.control, "MAPKEEPER_SIM_CONTROL"),
+        scenario=_env_path(args.scenario, "MAPKEEPER_SIM_SCENARIO"),
+        world=_env_path(args.sim_world, "MAPKEEPER_SIM_WORLD"),
+    )
 
 
 def _load(args: argparse.Namespace) -> Any:
@@ -87,10 +106,24 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--maps-dir", type=Path, default=None, help="maps directory instead of the spec's maps.directory (tests)"
     )
-    p.add_argument("--control", type=Path, default=None, help="sim: control socket (unix stream, one command a line)")
-    p.add_argument("--scenario", type=Path, default=None, help="sim: file of control commands run in order")
-    p.add_argument("--sim-speed", type=float, default=1.0, help="sim: sim seconds per wall second (0 = flat out)")
-    p.add_argument("--sim-world", type=Path, default=None, help="sim: file keeping the robot's true pose across runs")
+    p.add_argument(
+        "--control", type=Path, default=None, help="sim: control socket, one command a line ($MAPKEEPER_SIM_CONTROL)"
+    )
+    p.add_argument(
+        "--scenario",
+        type=Path,
+        default=None,
+        help="sim: file of control commands run in order ($MAPKEEPER_SIM_SCENARIO)",
+    )
+    p.add_argument(
+        "--sim-speed",
+        type=float,
+        default=None,
+        help="sim: sim seconds per wall second, 0 = flat out ($MAPKEEPER_SIM_SPEED)",
+    )
+    p.add_argument(
+        "--sim-world", type=Path, default=None, help="sim: file keeping the robot's true pose ($MAPKEEPER_SIM_WORLD)"
+    )
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:

@@ -619,7 +619,7 @@ class Supervisor:
             return
         self._status_key = key
         self._status_t = self._now
-        summary = self.state + (", mapping" if self.mode == "mapping" else ", localization")
+        summary = f"{self.state}, {'mode unknown' if self.mode == 'unknown' else self.mode}"
         if self._last_save is not None:
             summary += f", last save {'ok' if self._last_save.ok else 'FAILED'} ({self._last_save.why})"
         self._summary = summary

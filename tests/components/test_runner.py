@@ -8,7 +8,7 @@ from mapkeeper.components.backend import Pose
 from mapkeeper.components.notify import Notifier
 from mapkeeper.components.posememory import read_pose_file
 from mapkeeper.components.runner import Runner
-from mapkeeper.components.sim import SimParams, SimRobot, SimSlamToolbox
+from mapkeeper.components.sim import SimParams, SimRobot, SimSlamToolbox, read_graph
 from mapkeeper.components.simdrive import SimDrive
 from mapkeeper.components.supervisor import Boot, Policy, Supervisor
 from mapkeeper.store import MapStore
@@ -24,6 +24,11 @@ class Rig:
         self.node = node or SimSlamToolbox(self.robot, SimParams())
         self.core = Supervisor(policy or Policy(stood_s=5.0, periodic_save_s=600.0))
         self.maps_dir = maps_dir
+        self.statuses: list[dict[str, object]] = []
+
+    def settled(self) -> dict[str, object]:
+        """The last status record before the shutdown began."""
+        return [r for r in self.statuses if r["state"] != "stopping"][-1]
 
     def run(self, *lines: str) -> Runner:
         drive = SimDrive(self.robot, self.node, start_t=1.8e9, speed=0.0, scenario=["speed 0", *lines, "stop"])
@@ -34,6 +39,7 @@ class Rig:
             store=self.store,
             pose_path=self.maps_dir / "last_pose.json",
             notifier=Notifier(use_systemd=False),
+            on_status=self.statuses.append,
         )
         try:
             runner.run(Boot(drive.clock(), Pose(0.0, 0.0, 0.0), "test", str(self.maps_dir / "room")))
@@ -77,13 +83,11 @@ def test_phantom_nodes_from_a_stand_are_refused_by_the_growth_guard(maps_dir: Pa
 def test_plugged_in_the_spinning_wheels_add_nothing_and_nothing_is_saved(maps_dir: Path) -> None:
     rig = Rig(maps_dir)
     before = rig.store.kept_version()
-    nodes = None
-    runner = rig.run("plug", "wait 1", "stand on", "enable", "drive 0 0.8 20", "disable", "wait 10")
-    nodes = len(rig.node.nodes)
-    assert not any(n.phantom for n in rig.node.nodes), "localization adds no nodes"
+    kept_nodes = len(read_graph(maps_dir / "room", SimParams()).nodes)
+    rig.run("plug", "wait 1", "stand on", "enable", "drive 0 0.8 20", "disable", "wait 10")
+    assert len(rig.node.nodes) == kept_nodes, "localization adds no nodes, phantom or not"
     assert rig.store.kept_version() == before
-    assert runner.last_status["mapping"] is False
-    assert nodes == len(rig.node.nodes)
+    assert rig.settled()["mapping"] is False and rig.settled()["plugged"] is True
 
 
 def test_a_node_dying_mid_serialize_aborts_the_save_and_keeps_the_old_pair(maps_dir: Path) -> None:
@@ -143,3 +147,33 @@ def test_a_standing_robot_causes_no_backend_store_or_pose_work(maps_dir: Path) -
     runner2 = rig2.run("wait 300")
     assert rig2.core.map_messages >= maps + 55, "/map every 5 s"
     assert (runner2.backend_calls, runner2.store_calls, runner2.pose_writes) == (calls, stores, writes)
+
+
+def test_seed_order_node_loaded_the_graph_itself_and_the_supervisor_only_switches_mode(maps_dir: Path) -> None:
+    store = store_of(maps_dir)
+    kept = store.kept_version()
+    robot = SimRobot(truth=Pose(0.05, 0.02, 0.01))
+    node = SimSlamToolbox(robot, SimParams(), map_file_name=str(maps_dir / "room"), map_start_pose=Pose(0.0, 0.0, 0.0))
+    loaded = len(node.nodes)
+    rig = Rig(maps_dir, Policy(start_order="seed", stood_s=5.0), node=node)
+    rig.run("wait 3")
+    assert "deserialize_map" not in node.calls
+    assert node.calls[0] == "set_localization_mode"
+    assert rig.settled()["mapping"] is True
+    assert len(node.nodes) == loaded, "only the launch's first scan became a node"
+    assert rig.store.kept_version() == kept
+
+
+def test_a_corrupt_kept_graph_never_maps_saves_or_rewrites_the_pose(tmp_path: Path) -> None:
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    (maps / "room.posegraph").write_bytes(b"\x16\0\0\0\0\0\0\0serialization::archive" + b"\0" * 100)
+    (maps / "room.data").write_bytes(b"garbage")
+    rig = Rig(maps)
+    rig.run("enable", "drive 0.2 0 5", "disable", "wait 10")
+    assert any("failed to load" in line for line in rig.node.logs)
+    assert rig.settled()["state"] == "no map"
+    assert rig.settled()["mapping"] is False
+    assert rig.node.mode == "localization"
+    assert not (maps / "last_pose.json").exists()
+    assert not (maps / "history").exists() or not any((maps / "history").glob("2*")), "nothing saved"
