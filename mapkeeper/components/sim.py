@@ -286,6 +286,7 @@ class SimSlamToolbox:
         self.loop_closure_moves = 0
         self.logs: list[str] = []
         self.calls: list[str] = []
+        self.last_status: dict[str, object] = {}
         self._scans = 0
         self._saves = 0
         # the graph's frame starts where the robot stands when the node starts (odometry origin)

@@ -374,3 +374,18 @@ def test_never_saves_outside_mapping_nor_maps_unconfirmed_or_plugged(
         if core.graph_ok is False:
             assert core.mode != "mapping"
     # Driver.send asserts that every Save was decided in mapping mode
+
+
+def test_the_core_imports_neither_ros_nor_systemd_nor_numpy() -> None:
+    import subprocess
+    import sys
+
+    from tests.helpers import REPO
+
+    code = (
+        "import sys, mapkeeper.components.supervisor, mapkeeper.components.runner\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'systemd', 'numpy'))\n"
+        "print(bad)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]"
