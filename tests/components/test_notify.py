@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import logging
 import os
 import signal
@@ -16,6 +17,7 @@ import pytest
 from mapkeeper.components.notify import Notifier, setup_logging
 from tests.components.conftest import write_spec
 from tests.components.simctl import SimProcess, short_dir
+from tests.helpers import need
 
 
 @pytest.fixture
@@ -135,6 +137,7 @@ def test_watchdog_for_another_pid_is_not_ours(monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_logs_go_to_the_journal_only_when_journal_stream_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    need(importlib.util.find_spec("systemd") is not None, "needs systemd-python (scripts/dev.sh installs it)")
     root = logging.getLogger()
     saved = (root.level, list(root.handlers))
     try:
