@@ -19,7 +19,8 @@ FIELD_NOTES.md documents, traps included, on a simulated robot in a rectangular 
 - Graph files are Boost-like binary archives written in place without a temporary file, sized like the
   real ones: a correlation-grid block sized by max_laser_range (about 3 MB at 8 m, 16 MB at 20 m) in the
   .posegraph, and per-node scan records (the seed's first room map of ~160 nodes: 4.0 MB + 0.61 MB).
-  ``crash_next_serialize`` kills the node half-way through writing the .posegraph (truncated file).
+  ``crash_next_serialize`` kills the node half-way through writing the .posegraph (truncated file);
+  ``serialize_stall_s`` stalls it half-way (so a test can kill the supervisor in the middle of a save).
 - Poses carry a fit score: high while the estimate agrees with the truth and the scan sees mapped
   space, low once the estimate is off by more than the matcher's window (a wrong start pose, a kidnap).
 """
@@ -31,6 +32,7 @@ import logging
 import math
 import os
 import struct
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -281,6 +283,8 @@ class SimSlamToolbox:
         self.initialpose_subscribed = False
         self.dead = False
         self.crash_next_serialize = False
+        self.serialize_stall_s = 0.0
+        """Wall seconds the next serialize stalls half-way (a 13.5 MB graph on a Jetson takes a while)."""
         self.fit_override: float | None = None
         self.ignored_initial_poses = 0
         self.loop_closure_moves = 0
@@ -472,6 +476,10 @@ class SimSlamToolbox:
             for i, n in enumerate(g.nodes):
                 rec = _NODE.pack(n.id, n.phantom, n.spoiled, n.pose.x, n.pose.y, n.pose.yaw, *n.truth.as_list())
                 f.write(rec + _filler(rec, node_bytes - len(rec)))
+                if self.serialize_stall_s > 0 and i == len(g.nodes) // 2:
+                    f.flush()
+                    time.sleep(self.serialize_stall_s)
+                    self.serialize_stall_s = 0.0
                 if self.crash_next_serialize and i >= len(g.nodes) // 2:
                     f.flush()
                     self.dead = True

@@ -22,6 +22,7 @@ comments; each line starts when the previous one finished). Commands:
     kidnap DX DY DYAW_DEG                 carry the robot (the truth moves, odometry does not)
     fit auto|VALUE                        force the fit score the node reports (auto = modelled)
     crash-serialize                       the next serialize_map dies half-way (truncated .posegraph)
+    stall-serialize SECONDS               the next serialize_map stalls half-way for SECONDS (wall)
     stop                                  shut the process down as SIGTERM would
 
 A reply is ``{"ok": true, "cmd": "...", ...}`` or ``{"ok": false, "cmd": "...", "error": "..."}``.
@@ -71,6 +72,7 @@ _ARGC = {
     "kidnap": 3,
     "fit": 1,
     "crash-serialize": 0,
+    "stall-serialize": 1,
     "stop": 0,
 }
 
@@ -336,7 +338,7 @@ class SimDrive:
     def _command(self, c: _Client, line: str) -> None:
         try:
             cmd, args = _parse(line)
-            nums = [float(a) for a in args] if cmd in ("drive", "wait", "speed", "kidnap") else []
+            nums = [float(a) for a in args] if cmd in ("drive", "wait", "speed", "kidnap", "stall-serialize") else []
         except ValueError as exc:
             self._reply(c, {"ok": False, "cmd": line, "error": str(exc)})
             return
@@ -372,6 +374,8 @@ class SimDrive:
                     return
         elif cmd == "crash-serialize":
             self.node.crash_next_serialize = True
+        elif cmd == "stall-serialize":
+            self.node.serialize_stall_s = max(0.0, nums[0])
         elif cmd == "stop":
             self.stop_requested = True
         elif cmd == "drive":

@@ -73,6 +73,13 @@ class SimProcess:
             raise RuntimeError(f"{line!r} failed: {reply}")
         return reply
 
+    def send(self, line: str) -> socket.socket:
+        """Send a command without waiting for its reply (close the returned socket when done)."""
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.connect(str(self.control))
+        s.sendall(line.encode() + b"\n")
+        return s
+
     def run(self, *lines: str) -> None:
         for line in lines:
             self.cmd(line)

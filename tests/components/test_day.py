@@ -1,9 +1,9 @@
 """A robot's whole day compressed into seconds: the supervisor as a real child process against the simulator.
 
 Boot, localize, drive, save, periodic save, plug in (wheels spinning on the charger), unplug, pose lost,
-restart after SIGKILL, clean stop; the store is checked after each step. Sim time runs flat out while a
-drive or wait is pending (``speed 0``), so stood_s and periodic_save_s are real sim seconds; every
-wait for the process is polling with a generous timeout.
+SIGKILL in the middle of a save and restart, clean stop; the store is checked after each step. Sim time
+runs flat out while a drive or wait is pending (``speed 0``), so stood_s and periodic_save_s are real
+sim seconds; every wait for the process is polling with a generous timeout.
 """
 
 from __future__ import annotations
@@ -98,12 +98,19 @@ def test_a_day_of_the_robot(tmp_path: Path, maps_dir: Path) -> None:
         truth = p.sim()["truth"]
         assert abs(remembered.x - truth[0]) < 0.02 and abs(remembered.y - truth[1]) < 0.02
 
-        # SIGKILL (no clean shutdown at all); the store is intact
+        # SIGKILL in the middle of a save (the graph half-written into staging): the store is intact
+        p.run("enable", "drive 0.2 0 3", "disable", "stall-serialize 120")
+        pending = p.send("wait 7")
+        staging = maps_dir / ".mapkeeper" / "staging"
+        p.wait_for(lambda: any(staging.glob("*/room.posegraph")), what="a save in flight")
+        before_kill = store.kept_version()
+        assert before_kill is not None
         p.kill()
+        pending.close()
     finally:
         p.close()
-    check_store(store)
-    assert store.kept_version() == v2
+    assert store.kept_version() == before_kill, "the half-done save never became the kept version"
+    assert store.verify() == []
 
     # restart: the robot is where it was (world file), the start pose is the remembered one
     p = SimProcess("supervise", spec, maps_dir, sock_dir=short_dir(), world=world)
@@ -115,11 +122,12 @@ def test_a_day_of_the_robot(tmp_path: Path, maps_dir: Path) -> None:
         p.run("enable", "drive 0.2 0.4 8", "disable", "wait 7")
         p.wait_status(lambda s: s["last_save"] is not None and s["last_save"]["ok"], "save after the restart")
         v3 = store.kept_version()
-        assert v3 is not None and v3 != v2 and v3.previous == v2.stamp  # type: ignore[union-attr]
+        assert v3 is not None and v3 != before_kill and v3.previous == before_kill.stamp
         check_store(store)
         assert p.terminate() == 0
         assert "slam_toolbox back to localization" in p.output()
     finally:
         p.close()
     check_store(store)
-    assert len(store.versions()) == 5
+    whys = [v.why for v in store.versions()]
+    assert whys[0] == "after a drive" and whys[-1] == "first map" and "periodic" in whys

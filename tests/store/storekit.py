@@ -40,7 +40,9 @@ def graph_bytes(size: int, seed: int) -> bytes:
     return random.Random(seed).randbytes(size)
 
 
-def write_image(base: Path, *, fmt: str = "pgm", width: int = 24, height: int = 16, image_key: str | None = None) -> None:
+def write_image(
+    base: Path, *, fmt: str = "pgm", width: int = 24, height: int = 16, image_key: str | None = None
+) -> None:
     """A map image (free inside, walls around, some unknown) and its map_server YAML at ``base``."""
     rows = []
     for y in range(height):

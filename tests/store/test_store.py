@@ -152,7 +152,12 @@ def test_guard_file_not_written_by_this_save(store: MapStore, tmp_path: Path) ->
 def test_guard_scratch_map_shrink(store: MapStore) -> None:
     err = _refused(store, r"shrank from 46000 to 11000 bytes", graph=5_000, seed=3)
     assert sorted(p.name for p in err.quarantine.iterdir()) == [  # type: ignore[union-attr]
-        "REASON.txt", "room.data", "room.posegraph", "room_live.pgm", "room_live.yaml"]
+        "REASON.txt",
+        "room.data",
+        "room.posegraph",
+        "room_live.pgm",
+        "room_live.yaml",
+    ]
 
 
 def test_guard_phantom_growth_and_driven_growth(tmp_path: Path) -> None:
