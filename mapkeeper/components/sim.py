@@ -89,7 +89,8 @@ class SimParams:
 
     @classmethod
     def from_spec(cls, spec: RobotSpec) -> SimParams:
-        """Parameters as the spec's slam.yaml would set them (override value, else the stock value)."""
+        """Parameters as the spec's slam.yaml would set them: the override's value, else the derived value
+        (max_laser_range from lidar.range_max, as the spec's slam table derives it), else the stock one."""
 
         def value(name: str, default: float) -> float:
             o = spec.slam.overrides.get(name)
@@ -98,7 +99,7 @@ class SimParams:
             return default
 
         return cls(
-            max_laser_range=value("max_laser_range", 20.0),
+            max_laser_range=value("max_laser_range", float(spec.lidar.range_max)),
             resolution=value("resolution", 0.05),
             minimum_travel_distance=value("minimum_travel_distance", 0.5),
             minimum_travel_heading=value("minimum_travel_heading", 0.5),

@@ -234,3 +234,16 @@ def test_the_scan_fit_confirms_the_right_pose_only(tmp_path: Path) -> None:
     assert right is not None and right > 0.9
     assert wrong is not None and wrong < 0.5
     assert scan_fit(index, here, [math.inf] * 10, **kw) is None
+
+
+def test_params_come_from_the_spec_like_slam_yaml() -> None:
+    from mapkeeper.schema import load_spec
+    from tests.helpers import REPO
+
+    loaded = load_spec(REPO / "specs" / "rosorin.yaml")
+    p = SimParams.from_spec(loaded.spec)
+    assert (p.max_laser_range, p.minimum_travel_distance, p.minimum_travel_heading) == (8.0, 0.2, 0.3)
+    overrides = dict(loaded.spec.slam.overrides)
+    del overrides["max_laser_range"]
+    spec = loaded.spec.model_copy(update={"slam": loaded.spec.slam.model_copy(update={"overrides": overrides})})
+    assert SimParams.from_spec(spec).max_laser_range == 7.94, "derived from lidar.range_max"
