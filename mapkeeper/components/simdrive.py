@@ -174,7 +174,11 @@ class SimDrive:
             with contextlib.suppress(FileNotFoundError):
                 control.unlink()
             s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            s.bind(str(control))
+            try:
+                s.bind(str(control))
+            except OSError as exc:
+                s.close()
+                raise UsageError(f"cannot create the control socket: {exc.strerror or exc}", path=control) from exc
             s.listen(8)
             s.setblocking(False)
             self._listener = s

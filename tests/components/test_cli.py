@@ -41,3 +41,10 @@ def test_a_bad_scenario_line_is_named_with_file_and_line(tmp_path: Path, maps_di
     assert r.code == 2
     assert f"{tmp_path / 'bad.txt'}:2: drive takes 3 argument(s), got 1" in r.err
     assert "Traceback" not in r.err
+
+
+def test_a_control_socket_in_a_missing_folder_is_a_usage_error(tmp_path: Path, maps_dir: Path) -> None:
+    spec = write_spec(tmp_path, maps_dir)
+    r = run_cli("supervise", "--spec", spec, "--control", tmp_path / "no" / "ctl.sock")
+    assert r.code == 2
+    assert "cannot create the control socket" in r.err and "Traceback" not in r.err
