@@ -111,6 +111,8 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         from mapkeeper.components.ros2 import Ros2Slam
 
         ros = Ros2Slam(spec)
+        if notifier.watchdog_interval_s is not None:
+            ros.keepalive = notifier.watchdog
         runner = Runner(
             core=core, backend=ros, source=ros, store=store, pose_path=maps_dir / spec.maps.last_pose, notifier=notifier
         )

@@ -24,6 +24,7 @@ import math
 import queue
 import threading
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import rclpy
@@ -65,6 +66,8 @@ class Ros2Slam:
     ) -> None:
         rclpy.init()
         self.stop_requested = False
+        self.keepalive: Callable[[], None] | None = None
+        """Called every few seconds while a service call is outstanding (the runner feeds the watchdog)."""
         self._events: queue.Queue[Event] = queue.Queue()
         self._node = Node(node_name)
         n = self._node
@@ -182,9 +185,14 @@ class Ros2Slam:
         done = threading.Event()
         future = client.call_async(request)
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(CALL_TIMEOUT_S):
-            future.cancel()
-            raise SlamError(f"/slam_toolbox/{name}: no answer within {CALL_TIMEOUT_S:.0f} s")
+        deadline = time.monotonic() + CALL_TIMEOUT_S
+        # a bounded wait: keep systemd's watchdog fed meanwhile (a long serialize is not a hang)
+        while not done.wait(min(5.0, max(0.0, deadline - time.monotonic()))):
+            if time.monotonic() >= deadline:
+                future.cancel()
+                raise SlamError(f"/slam_toolbox/{name}: no answer within {CALL_TIMEOUT_S:.0f} s")
+            if self.keepalive is not None:
+                self.keepalive()
         result = future.result()
         if result is None:
             raise SlamError(f"/slam_toolbox/{name}: call failed")
