@@ -83,7 +83,12 @@ class SlamBackend(Protocol):
         ...
 
     def publish_initial_pose(self, pose: Pose) -> None:
-        """Publish /initialpose (heard only after set_localization_mode(true))."""
+        """Publish /initialpose (heard only after set_localization_mode(true)).
+
+        The supervisor itself never needs it: the safe order places the robot with
+        deserialize_map(LOCALIZE_AT_POSE, start pose), the seed order with map_start_pose, and a later
+        /initialpose would throw the scan matcher's correction away. It is here for manual placing.
+        """
 
     def publish_status(self, record: dict[str, object]) -> None:
         """Publish the status record (std_msgs/String JSON on the spec's status topic)."""

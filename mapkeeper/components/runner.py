@@ -33,7 +33,6 @@ from mapkeeper.components.supervisor import (
     LoadGraph,
     Log,
     ModeResult,
-    PublishInitialPose,
     PublishStatus,
     Ready,
     RememberPose,
@@ -185,9 +184,6 @@ class Runner:
             self.notifier.ready(self.core.state)
         elif isinstance(a, LoadGraph | CheckGraph):
             return self._graph(a, now)
-        elif isinstance(a, PublishInitialPose):
-            self.backend_calls += 1
-            self.backend.publish_initial_pose(a.pose)
         elif isinstance(a, Save):
             return self._save(a)
         elif isinstance(a, Stopped):

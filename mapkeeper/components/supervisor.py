@@ -51,7 +51,6 @@ __all__ = [
     "Policy",
     "PoseEstimate",
     "PoseLost",
-    "PublishInitialPose",
     "PublishStatus",
     "Ready",
     "RememberPose",
@@ -226,13 +225,6 @@ class CheckGraph:
 
 
 @dataclass(frozen=True)
-class PublishInitialPose:
-    """Publish /initialpose."""
-
-    pose: Pose
-
-
-@dataclass(frozen=True)
 class Save:
     """Save through the store's transaction: serialize_map + save_map + commit with the motion since the
     last save (the growth guards weigh the graph's growth against it)."""
@@ -277,9 +269,7 @@ class Stopped:
     """Shutdown finished: the runner may exit."""
 
 
-Action = (
-    SetMode | LoadGraph | CheckGraph | PublishInitialPose | Save | RememberPose | PublishStatus | Ready | Log | Stopped
-)
+Action = SetMode | LoadGraph | CheckGraph | Save | RememberPose | PublishStatus | Ready | Log | Stopped
 
 # ----------------------------------------------------------------------------------------------- core
 
