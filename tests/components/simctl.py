@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -18,8 +20,10 @@ from tests.helpers import REPO
 
 
 def short_dir() -> Path:
-    """A short folder for unix sockets (sun_path is limited to 107 bytes)."""
-    return Path(tempfile.mkdtemp(prefix="mk-", dir="/tmp"))
+    """A short folder for unix sockets (sun_path is limited to 107 bytes), removed when the run ends."""
+    path = Path(tempfile.mkdtemp(prefix="mk-", dir="/tmp"))
+    atexit.register(shutil.rmtree, path, True)
+    return path
 
 
 class SimProcess:
