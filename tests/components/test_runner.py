@@ -1,0 +1,179 @@
+"""The runner in-process against the simulator and a real map store: saves, guards, crashes, the hot path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mapkeeper.components.backend import Pose
+from mapkeeper.components.notify import Notifier
+from mapkeeper.components.posememory import read_pose_file
+from mapkeeper.components.runner import Runner
+from mapkeeper.components.sim import SimParams, SimRobot, SimSlamToolbox, read_graph
+from mapkeeper.components.simdrive import SimDrive
+from mapkeeper.components.supervisor import Boot, Policy, Supervisor
+from mapkeeper.store import MapStore
+from tests.components.conftest import store_of
+
+
+class Rig:
+    """A supervisor, its simulated slam_toolbox and robot, the store: run a scenario to its `stop`."""
+
+    def __init__(self, maps_dir: Path, policy: Policy | None = None, *, node: SimSlamToolbox | None = None) -> None:
+        self.store: MapStore = store_of(maps_dir)
+        self.robot = node.robot if node else SimRobot()
+        self.node = node or SimSlamToolbox(self.robot, SimParams())
+        self.core = Supervisor(policy or Policy(stood_s=5.0, periodic_save_s=600.0))
+        self.maps_dir = maps_dir
+        self.statuses: list[dict[str, object]] = []
+
+    def settled(self) -> dict[str, object]:
+        """The last status record before the shutdown began."""
+        return [r for r in self.statuses if r["state"] != "stopping"][-1]
+
+    def run(self, *lines: str) -> Runner:
+        drive = SimDrive(self.robot, self.node, start_t=1.8e9, speed=0.0, scenario=["speed 0", *lines, "stop"])
+        runner = Runner(
+            core=self.core,
+            backend=self.node,
+            source=drive,
+            store=self.store,
+            pose_path=self.maps_dir / "last_pose.json",
+            notifier=Notifier(use_systemd=False),
+            on_status=self.statuses.append,
+        )
+        try:
+            runner.run(Boot(drive.clock(), Pose(0.0, 0.0, 0.0), "test", str(self.maps_dir / "room")))
+        finally:
+            drive.close()
+        return runner
+
+
+def test_a_drive_is_saved_through_the_store_transaction(maps_dir: Path) -> None:
+    rig = Rig(maps_dir)
+    before = rig.store.kept_version()
+    assert before is not None
+    runner = rig.run("enable", "drive 0.2 0 10", "drive 0 0.8 2", "disable", "wait 8")
+    kept = rig.store.kept_version()
+    assert kept is not None and kept.stamp != before.stamp
+    assert kept.why == "after a drive"
+    assert 1.9 < kept.driven_m < 2.1
+    assert kept.graph_bytes("room") > before.graph_bytes("room"), "the graph grew with the drive's nodes"
+    assert rig.store.verify() == []
+    last = runner.last_status["last_save"]
+    assert isinstance(last, dict) and last["ok"] is True
+    pose = read_pose_file(maps_dir / "last_pose.json")
+    assert pose is not None and pose.distance_to(rig.robot.truth) < 0.01
+    assert not list((maps_dir / ".mapkeeper" / "staging").iterdir())
+
+
+def test_phantom_nodes_from_a_stand_are_refused_by_the_growth_guard(maps_dir: Path) -> None:
+    # on a stand that the driver does not report as plugged: the supervisor maps, the wheels spin
+    rig = Rig(maps_dir)
+    before = rig.store.kept_version()
+    assert before is not None
+    runner = rig.run("stand on", "enable", "drive 0 0.8 60", "disable", "wait 8")
+    assert sum(n.phantom for n in rig.node.nodes) > 100
+    assert rig.store.kept_version() == before, "the kept map is untouched"
+    last = runner.last_status["last_save"]
+    assert isinstance(last, dict) and last["ok"] is False
+    assert "graph grew too much" in str(last["result"])
+    assert list((maps_dir / "history" / "quarantine").iterdir()), "the refused save is kept aside"
+
+
+def test_plugged_in_the_spinning_wheels_add_nothing_and_nothing_is_saved(maps_dir: Path) -> None:
+    rig = Rig(maps_dir)
+    before = rig.store.kept_version()
+    kept_nodes = len(read_graph(maps_dir / "room", SimParams()).nodes)
+    rig.run("plug", "wait 1", "stand on", "enable", "drive 0 0.8 20", "disable", "wait 10")
+    assert len(rig.node.nodes) == kept_nodes, "localization adds no nodes, phantom or not"
+    assert rig.store.kept_version() == before
+    assert rig.settled()["mapping"] is False and rig.settled()["plugged"] is True
+
+
+def test_a_node_dying_mid_serialize_aborts_the_save_and_keeps_the_old_pair(maps_dir: Path) -> None:
+    rig = Rig(maps_dir)
+    before = rig.store.kept_version()
+    runner = rig.run("enable", "drive 0.2 0 5", "disable", "crash-serialize", "wait 8")
+    assert rig.node.dead
+    assert rig.store.kept_version() == before
+    assert rig.store.verify() == []
+    last = runner.last_status["last_save"]
+    assert isinstance(last, dict) and last["ok"] is False and "died" in str(last["result"])
+    assert not list((maps_dir / ".mapkeeper" / "staging").iterdir()), "the transaction cleaned its staging"
+
+
+def test_sigterm_during_a_save_lets_it_complete_then_stops(maps_dir: Path) -> None:
+    rig = Rig(maps_dir)
+    holder: dict[str, Runner] = {}
+    real = rig.node.serialize_map
+
+    def serialize_then_signal(filename: str) -> int:
+        holder["runner"]._on_signal(15, None)  # SIGTERM arrives while the graph is being written
+        return real(filename)
+
+    rig.node.serialize_map = serialize_then_signal  # type: ignore[method-assign]
+    drive = SimDrive(
+        rig.robot,
+        rig.node,
+        start_t=1.8e9,
+        speed=0.0,
+        scenario=["enable", "drive 0.2 0 5", "disable", "wait 8", "wait 600"],
+    )
+    runner = Runner(
+        core=rig.core,
+        backend=rig.node,
+        source=drive,
+        store=rig.store,
+        pose_path=maps_dir / "last_pose.json",
+        notifier=Notifier(use_systemd=False),
+    )
+    holder["runner"] = runner
+    before = rig.store.kept_version()
+    assert runner.run(Boot(drive.clock(), Pose(0.0, 0.0, 0.0), "test", str(maps_dir / "room"))) == 0
+    drive.close()
+    kept = rig.store.kept_version()
+    assert kept is not None and kept != before and kept.why == "after a drive", "the save in flight completed"
+    assert rig.node.mode == "localization", "and slam_toolbox was left in localization"
+    assert rig.store.verify() == []
+
+
+def test_a_standing_robot_causes_no_backend_store_or_pose_work(maps_dir: Path) -> None:
+    rig = Rig(maps_dir)
+    drive_lines = ("wait 5",)
+    runner = rig.run(*drive_lines)
+    calls, stores, writes = runner.backend_calls, runner.store_calls, runner.pose_writes
+    maps = rig.core.map_messages
+    rig2 = Rig(maps_dir)
+    runner2 = rig2.run("wait 300")
+    assert rig2.core.map_messages >= maps + 55, "/map every 5 s"
+    assert (runner2.backend_calls, runner2.store_calls, runner2.pose_writes) == (calls, stores, writes)
+
+
+def test_seed_order_node_loaded_the_graph_itself_and_the_supervisor_only_switches_mode(maps_dir: Path) -> None:
+    store = store_of(maps_dir)
+    kept = store.kept_version()
+    robot = SimRobot(truth=Pose(0.05, 0.02, 0.01))
+    node = SimSlamToolbox(robot, SimParams(), map_file_name=str(maps_dir / "room"), map_start_pose=Pose(0.0, 0.0, 0.0))
+    loaded = len(node.nodes)
+    rig = Rig(maps_dir, Policy(start_order="seed", stood_s=5.0), node=node)
+    rig.run("wait 3")
+    assert "deserialize_map" not in node.calls
+    assert node.calls[0] == "set_localization_mode"
+    assert rig.settled()["mapping"] is True
+    assert len(node.nodes) == loaded, "only the launch's first scan became a node"
+    assert rig.store.kept_version() == kept
+
+
+def test_a_corrupt_kept_graph_never_maps_saves_or_rewrites_the_pose(tmp_path: Path) -> None:
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    (maps / "room.posegraph").write_bytes(b"\x16\0\0\0\0\0\0\0serialization::archive" + b"\0" * 100)
+    (maps / "room.data").write_bytes(b"garbage")
+    rig = Rig(maps)
+    rig.run("enable", "drive 0.2 0 5", "disable", "wait 10")
+    assert any("failed to load" in line for line in rig.node.logs)
+    assert rig.settled()["state"] == "no map"
+    assert rig.settled()["mapping"] is False
+    assert rig.node.mode == "localization"
+    assert not (maps / "last_pose.json").exists()
+    assert not (maps / "history").exists() or not any((maps / "history").glob("2*")), "nothing saved"
