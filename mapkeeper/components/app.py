@@ -63,7 +63,21 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     spec = loaded.spec
     store = _store(loaded)
     maps_dir = store.root
-    pose, source_name = start_pose(maps_dir, spec.maps.last_pose, spec.maps.home_pose)
+    pose, source_name = start_pose(
+        maps_dir,
+        spec.maps.last_pose,
+        spec.maps.home_pose,
+        kept_identity=store.identity(),
+        identity_of=store.identity_of,
+    )
+    for stale in store.stale_identity_files():
+        log.warning(
+            "%s: carries map identity %s, not the kept map's %s: check it fits this map's frame "
+            "(`mapkeeper maps stamp` once it does, or make it again)",
+            stale,
+            store.identity_of(stale) or "none",
+            store.identity(),
+        )
     kept = str(maps_dir / spec.maps.kept)
     notifier = Notifier()
     use_sim = sim or spec.services.supervisor_backend == "sim"

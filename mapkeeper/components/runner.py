@@ -92,6 +92,7 @@ class Runner:
         self.source = source
         self.store = store
         self.pose_path = pose_path
+        self.identity = store.identity()
         self.notifier = notifier
         self.on_status = on_status
         self.stopped = False
@@ -170,7 +171,7 @@ class Runner:
         elif isinstance(a, RememberPose):
             self.pose_writes += 1
             try:
-                write_last_pose(self.pose_path, a.pose, fit=a.fit, t=a.now)
+                write_last_pose(self.pose_path, a.pose, fit=a.fit, t=a.now, identity=self.identity)
             except OSError as exc:
                 log.warning("%s: pose not remembered: %s", self.pose_path, exc)
         elif isinstance(a, SetMode):

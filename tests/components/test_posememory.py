@@ -45,3 +45,38 @@ def test_write_is_atomic_and_leaves_no_temp_files(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["last_pose.json"]
     doc = json.loads(target.read_text())
     assert doc["x"] == 4.0 and doc["frame"] == "map" and doc["fit"] == 0.9
+
+
+def test_a_pose_made_for_another_map_is_not_a_start_pose(tmp_path: Path) -> None:
+    """After a remap the frame is new: the old last pose / home pose would place the robot wrongly."""
+    write_last_pose(tmp_path / "last_pose.json", Pose(1.0, 2.0, 0.5), fit=0.9, t=1.0, identity="room_20260928@aaa")
+    (tmp_path / "home_pose.json").write_text('{"x": -0.17, "y": 0.07, "yaw": 0.0}')
+    sidecars = {tmp_path / "home_pose.json": "room_20260928@aaa"}
+
+    same = start_pose(
+        tmp_path, "last_pose.json", "home_pose.json", kept_identity="room_20260928@aaa", identity_of=sidecars.get
+    )
+    assert same == (Pose(1.0, 2.0, 0.5), "last_pose.json")
+
+    # a new map: both files were made in the old frame, so the robot starts at the origin
+    other = start_pose(
+        tmp_path, "last_pose.json", "home_pose.json", kept_identity="remap_20261010@bbb", identity_of=sidecars.get
+    )
+    assert other == (Pose(0.0, 0.0, 0.0), "default (0.0, 0.0, 0.0)")
+
+    # home re-stamped for the new map is used again; an unstamped home (the seed's) is used too
+    sidecars[tmp_path / "home_pose.json"] = "remap_20261010@bbb"
+    restamped = start_pose(
+        tmp_path, "last_pose.json", "home_pose.json", kept_identity="remap_20261010@bbb", identity_of=sidecars.get
+    )
+    assert restamped[1] == "home_pose.json"
+    sidecars.clear()
+    unstamped = start_pose(
+        tmp_path, "last_pose.json", "home_pose.json", kept_identity="remap_20261010@bbb", identity_of=sidecars.get
+    )
+    assert unstamped[1] == "home_pose.json"
+
+
+def test_last_pose_records_the_map_identity(tmp_path: Path) -> None:
+    write_last_pose(tmp_path / "last_pose.json", Pose(0.0, 0.0, 0.0), fit=0.8, t=2.0, identity="room@123")
+    assert json.loads((tmp_path / "last_pose.json").read_text())["map_identity"] == "room@123"
