@@ -53,6 +53,9 @@ case "${1:-}" in
     python_setup test
     "$VENV/bin/mapkeeper" validate specs/rosorin.yaml
     "$VENV/bin/mapkeeper" render specs/rosorin.yaml --out out/rosorin
+    # the bundled example room (maps/): its statistics and whether its keepout mask fits it
+    "$VENV/bin/mapkeeper" map info maps/example_room.yaml
+    "$VENV/bin/mapkeeper" keepout check maps/example_room_keepout.yaml maps/example_room.yaml
     ;;
   test)
     system_setup
@@ -63,8 +66,29 @@ case "${1:-}" in
     shift
     "$VENV/bin/python" -m pytest "$@"
     ;;
+  compat)
+    # The robots run Ubuntu 22.04: Python 3.10 with the distro's numpy 1.21.5, scipy 1.8.0 and
+    # Pillow 9.0.1. Run the robot-side tests (spec, render, maps, store, components) on exactly that.
+    PY310=${PYTHON310:-}
+    for cand in /usr/bin/python3.10 "$HOME"/.pyenv/versions/3.10*/bin/python python3.10; do
+      [ -n "$PY310" ] && break
+      "$cand" -c 'import sys; assert sys.version_info[:2] == (3, 10)' 2>/dev/null && PY310=$cand
+    done
+    if [ -z "$PY310" ]; then
+      if [ "${CI:-}" = true ]; then echo "dev.sh compat: no Python 3.10 found" >&2; exit 1; fi
+      echo "dev.sh compat: no Python 3.10 found; skipped" >&2
+      exit 0
+    fi
+    V310=${MAPKEEPER_VENV310:-$ROOT/.venv310}
+    [ -x "$V310/bin/python" ] || "$PY310" -m venv "$V310"
+    "$V310/bin/python" -m pip install -q "numpy==1.21.5" "scipy==1.8.0" "pillow==9.0.1" "pyyaml>=6" \
+      "pydantic>=2.5,<3" "jinja2>=3.0" "rich>=12" "systemd-python>=234" jsonschema pytest pytest-timeout hypothesis
+    "$V310/bin/python" -m pip install -q --no-deps -e .
+    shift
+    "$V310/bin/python" -m pytest -q tests/schema tests/render tests/maps tests/store tests/components tests/test_cli.py "$@"
+    ;;
   *)
-    echo "usage: bash scripts/dev.sh demo|test [pytest args]" >&2
+    echo "usage: bash scripts/dev.sh demo|test|compat [pytest args]" >&2
     exit 2
     ;;
 esac
