@@ -26,7 +26,7 @@ def _store(args: argparse.Namespace) -> MapStore:
 
     path = spec_path(args)
     assert path is not None
-    return MapStore.from_spec(load_spec(path))
+    return MapStore.from_spec(load_spec(path).with_maps_dir(args.maps_dir))
 
 
 def _mb(n: int) -> str:
@@ -275,6 +275,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     def verb(name: str, help_: str, handler: Any, *, json_: bool = True) -> argparse.ArgumentParser:
         p: argparse.ArgumentParser = verbs.add_parser(name, help=help_, description=help_)
         add_spec_option(p)
+        p.add_argument("--maps-dir", type=Path, help="the store's folder (default: maps.directory of the spec)")
         if json_:
             add_json(p)
         p.set_defaults(handler=handler)

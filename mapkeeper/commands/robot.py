@@ -41,12 +41,11 @@ def _sim_options(args: argparse.Namespace) -> Any:
 
 
 def _load(args: argparse.Namespace) -> Any:
-    from mapkeeper.components.app import with_maps_dir
     from mapkeeper.schema import load_spec
 
     path = spec_path(args)
     assert path is not None
-    return with_maps_dir(load_spec(path), args.maps_dir)
+    return load_spec(path).with_maps_dir(args.maps_dir)
 
 
 def _supervise(args: argparse.Namespace) -> int:

@@ -7,7 +7,6 @@ backend is the simulator when ``--sim`` is given or the spec says ``services.sup
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
 import signal
@@ -27,7 +26,7 @@ from mapkeeper.errors import CheckFailed, StoreError
 from mapkeeper.schema.loader import LoadedSpec
 from mapkeeper.store import MapStore
 
-__all__ = ["SimOptions", "first_map", "supervise", "with_maps_dir"]
+__all__ = ["SimOptions", "first_map", "supervise"]
 
 log = logging.getLogger("mapkeeper.supervisor")
 
@@ -40,15 +39,6 @@ class SimOptions:
     control: Path | None = None
     scenario: Path | None = None
     world: Path | None = None
-
-
-def with_maps_dir(loaded: LoadedSpec, maps_dir: Path | None) -> LoadedSpec:
-    """The spec with ``maps.directory`` replaced (tests cannot write /home/<user>/maps)."""
-    if maps_dir is None:
-        return loaded
-    spec = loaded.spec
-    maps = spec.maps.model_copy(update={"directory": str(Path(maps_dir).resolve())})
-    return dataclasses.replace(loaded, spec=spec.model_copy(update={"maps": maps}))
 
 
 def _store(loaded: LoadedSpec) -> MapStore:

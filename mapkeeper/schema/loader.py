@@ -7,7 +7,7 @@ This is the one boundary where pydantic's ValidationError becomes a
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +59,16 @@ class LoadedSpec:
     def short_hash(self) -> str:
         """First 12 hex digits of the spec file's sha256 (written into generated headers)."""
         return self.sha256[:12]
+
+    def with_maps_dir(self, maps_dir: Path | None) -> LoadedSpec:
+        """This spec with ``maps.directory`` replaced (``--maps-dir``: a copy of a robot's store, tests).
+
+        The hash stays the spec file's: the override is a property of the command, not of the spec.
+        """
+        if maps_dir is None:
+            return self
+        maps = self.spec.maps.model_copy(update={"directory": str(Path(maps_dir).resolve())})
+        return replace(self, spec=self.spec.model_copy(update={"maps": maps}))
 
     def line_of(self, *loc: str | int) -> int | None:
         """Line of the deepest known key on ``loc`` (for messages raised after loading)."""

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mapkeeper.store import Version
-from tests.helpers import run_cli
+from tests.helpers import REPO, run_cli
 from tests.store.storekit import (
     ORIGINAL,
     fake_systemctl,
@@ -185,3 +185,10 @@ def test_import_refuses_a_tampered_bundle_and_changes_nothing(
     assert r.code == 2 and "refusing the bundle, nothing was changed" in r.err and "corrupt" in r.err
     assert not (fresh / "room.posegraph").exists() and not (fresh / f"{ORIGINAL}.posegraph").exists()
     assert make_store(fresh).versions() == []
+
+
+def test_maps_dir_overrides_the_specs_directory(tmp_path: Path) -> None:
+    """`--maps-dir` points the store commands at a copy of a robot's store (as `supervise` does)."""
+    r = run_cli("maps", "list", "--spec", REPO / "specs" / "rosorin.yaml", "--maps-dir", tmp_path, "--json")
+    assert r.code == 0, r.err
+    assert str(tmp_path.resolve()) in r.out
