@@ -1,0 +1,727 @@
+"""The robot lab: real systemd robots (systemd-nspawn) in network namespaces, reached over real SSH.
+
+Test scaffolding for the playbooks' end-to-end tests and the deploy benchmark; nothing here is
+part of the product. Run as root on Debian 12 (FIELD_NOTES.md, "Test setups that work here"):
+
+    python3 scripts/lab/robotlab.py rootfs            build or restore the cached root tree
+    python3 scripts/lab/robotlab.py up --robots 5     boot five robots, print where their inventory is
+    python3 scripts/lab/robotlab.py ssh NAME [CMD]    a shell on a robot (pinned host key)
+    python3 scripts/lab/robotlab.py down              tear everything down (safe to rerun after a crash)
+
+Layout of one lab (all names start with ``mklab``, so a crashed lab is found and removed by prefix):
+
+- a hub network namespace ``mklab-hub`` holding the bridge ``mklab0`` (10.200.0.1/24); the
+  controller (ansible-playbook, ssh) runs inside it (:func:`controller_argv`), so no address or route
+  is ever added to the host's own namespace and the namespaces have no route out;
+- per robot a namespace ``mklab-<name>`` with ``eth0`` = 10.200.0.<11+i>/24, the other end of its
+  veth pair enslaved to the bridge;
+- per robot a booted ``systemd-nspawn --volatile=overlay`` container of one shared, read-only root
+  tree (all writes go to a tmpfs: every lab run starts from the same clean robots). A per-robot
+  folder is bound read-only at /mklab; the tree's ``mklab-setup.service`` (before sshd) creates the
+  robot user with passwordless sudo, installs the lab's authorized key and the robot's host keys,
+  which the controller pins in a known_hosts file (StrictHostKeyChecking=yes).
+
+The root tree: debootstrap bookworm (minbase) from the mirror this machine's apt uses, with systemd,
+sshd, python3 (+ venv, systemd, numpy, PIL, yaml: the system packages mapkeeper's venv uses
+through --system-site-packages, like the robots' distro packages), cached as a zstd tarball under
+/var/cache/mapkeeper-lab/ and restored in about a second. It also carries a FAKE ROS 2 install
+(/opt/ros/humble: setup.bash and a ``ros2`` that only sleeps) so the navigation units have something
+to run; it is clearly marked and lives only in this test tree.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import functools
+import hashlib
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "LAB_DIR",
+    "PREFIX",
+    "Lab",
+    "LabError",
+    "Robot",
+    "boot",
+    "controller_argv",
+    "ensure_rootfs",
+    "load_lab",
+    "make_spec",
+    "teardown",
+]
+
+PREFIX = "mklab"
+HUB = f"{PREFIX}-hub"
+BRIDGE = f"{PREFIX}0"
+SUBNET = "10.200.0"
+HUB_ADDR = f"{SUBNET}.1"
+SUITE = "bookworm"
+CACHE_DIR = Path(os.environ.get("MAPKEEPER_LAB_CACHE", "/var/cache/mapkeeper-lab"))
+LAB_DIR = Path(os.environ.get("MAPKEEPER_LAB_DIR", "/dev/shm/mapkeeper-lab"))
+PROPAGATE = Path("/run/systemd/nspawn/propagate")
+REPO = Path(__file__).resolve().parents[2]
+
+# What the robots' distro gives mapkeeper's venv (--system-site-packages) plus what a booted,
+# SSH-reachable systemd host needs. `sudo` and `iproute2` are also held (apt-mark hold) as the lab's
+# stand-ins for the robots' held L4T packages, which no playbook may touch.
+PACKAGES = (
+    "systemd",
+    "systemd-sysv",
+    "dbus",
+    "python3",
+    "python3-venv",
+    "python3-systemd",
+    "python3-numpy",
+    "python3-pil",
+    "python3-yaml",
+    "openssh-server",
+    "iproute2",
+    "sudo",
+)
+HELD = ("sudo", "iproute2")
+TREE_VERSION = "3"  # bump when the customisation below changes: it is part of the cache key
+
+SETUP_SCRIPT = r"""#!/bin/sh
+# mapkeeper robot lab (TEST SCAFFOLDING): per-robot identity from /mklab, bound read-only by the lab.
+set -eu
+. /mklab/robot.env
+install -m 600 /mklab/ssh_host_ed25519_key /etc/ssh/ssh_host_ed25519_key
+install -m 644 /mklab/ssh_host_ed25519_key.pub /etc/ssh/ssh_host_ed25519_key.pub
+if ! id "$ROBOT_USER" >/dev/null 2>&1; then
+  mkdir -p "$(dirname "$ROBOT_HOME")"
+  useradd --create-home --home-dir "$ROBOT_HOME" --shell /bin/bash "$ROBOT_USER"
+fi
+install -d -m 700 -o "$ROBOT_USER" -g "$ROBOT_USER" "$ROBOT_HOME/.ssh"
+install -m 600 -o "$ROBOT_USER" -g "$ROBOT_USER" /mklab/authorized_keys "$ROBOT_HOME/.ssh/authorized_keys"
+echo "$ROBOT_USER ALL=(ALL) NOPASSWD:ALL" > /etc/sudoers.d/mklab-robot
+chmod 440 /etc/sudoers.d/mklab-robot
+"""
+
+SETUP_UNIT = """\
+# mapkeeper robot lab (TEST SCAFFOLDING): gives this container its robot user and SSH identity.
+[Unit]
+Description=mapkeeper lab: robot identity from /mklab
+Before=ssh.service
+ConditionPathExists=/mklab/robot.env
+
+[Service]
+Type=oneshot
+ExecStart=/usr/local/sbin/mklab-setup
+RemainAfterExit=yes
+
+[Install]
+WantedBy=multi-user.target
+"""
+
+SSHD_CONF = """\
+# mapkeeper robot lab: key-only logins with the one host key the controller pins.
+HostKey /etc/ssh/ssh_host_ed25519_key
+PasswordAuthentication no
+KbdInteractiveAuthentication no
+UseDNS no
+"""
+
+FAKE_SETUP_BASH = """\
+# FAKE ROS 2 Humble install of the mapkeeper robot lab (TEST SCAFFOLDING, not ROS).
+# It exists so the navigation units of the test robots have something to run; the product never
+# ships or relies on it.
+export ROS_DISTRO=humble
+export MAPKEEPER_LAB_FAKE_ROS=1
+case ":$PATH:" in *:/opt/ros/humble/bin:*) ;; *) export PATH=/opt/ros/humble/bin:$PATH ;; esac
+"""
+
+FAKE_ROS2 = """\
+#!/bin/sh
+# FAKE `ros2` of the mapkeeper robot lab (TEST SCAFFOLDING): logs its arguments, then sleeps until
+# stopped, so a unit running `ros2 launch ...` stays active like the real one.
+echo "fake ros2 (mapkeeper lab scaffolding): $*"
+trap 'exit 0' TERM INT
+while :; do sleep 3600 & wait $!; done
+"""
+
+
+class LabError(RuntimeError):
+    """The lab could not be built, booted or torn down; the message says which step and why."""
+
+
+@dataclass(frozen=True)
+class Robot:
+    """One booted robot as the controller sees it."""
+
+    name: str
+    address: str
+    user: str
+    home: str
+    spec: str  # path of its spec on the controller
+    nspawn_pid: int
+    leader_pid: int
+
+
+@dataclass(frozen=True)
+class Lab:
+    """A booted lab: its folder, the controller's SSH material and the robots."""
+
+    dir: str
+    inventory: str
+    known_hosts: str
+    key: str
+    control_path_dir: str
+    robots: tuple[Robot, ...]
+    boot_s: float
+
+    def robot(self, name: str) -> Robot:
+        """The robot called ``name``."""
+        for r in self.robots:
+            if r.name == name:
+                return r
+        raise KeyError(name)
+
+
+# ---------------------------------------------------------------------------------------- helpers
+
+
+def _run(*argv: str, check: bool = True, quiet: bool = False, **kw: Any) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(list(argv), text=True, capture_output=True, check=False, **kw)
+    if check and proc.returncode != 0:
+        raise LabError(f"{' '.join(argv)} failed ({proc.returncode}): {(proc.stderr or proc.stdout).strip()[-2000:]}")
+    if not quiet and proc.returncode != 0:
+        sys.stderr.write(proc.stderr)
+    return proc
+
+
+def _log(msg: str) -> None:
+    sys.stderr.write(f"robotlab: {msg}\n")
+
+
+def debian_mirror() -> str:
+    """The Debian mirror this machine's apt uses for the main suite (deb822 or one-line format)."""
+    env = os.environ.get("MAPKEEPER_LAB_MIRROR")
+    if env:
+        return env
+    files = [Path("/etc/apt/sources.list"), *sorted(Path("/etc/apt/sources.list.d").glob("*"))]
+    for f in files:
+        if not f.is_file() or f.suffix not in {"", ".list", ".sources"}:
+            continue
+        text = f.read_text(encoding="utf-8", errors="replace")
+        if f.suffix == ".sources":
+            for stanza in re.split(r"\n\s*\n", text):
+                fields: dict[str, str] = dict(
+                    (m.group(1).lower(), m.group(2).strip())
+                    for m in re.finditer(r"^([A-Za-z-]+):\s*(.*)$", stanza, re.MULTILINE)
+                )
+                suites = fields.get("suites", "").split()
+                if SUITE in suites and "deb" in fields.get("types", "").split():
+                    return fields["uris"].split()[0]
+        else:
+            for line in text.splitlines():
+                parts = line.split()
+                if len(parts) >= 3 and parts[0] == "deb" and SUITE in parts[2:3]:
+                    uri = next(p for p in parts[1:] if not p.startswith("["))
+                    return uri
+    return "http://deb.debian.org/debian"
+
+
+def _cache_key(mirror: str) -> str:
+    material = "\n".join([SUITE, mirror, *PACKAGES, *HELD, TREE_VERSION, SETUP_SCRIPT, SETUP_UNIT, SSHD_CONF])
+    material += FAKE_SETUP_BASH + FAKE_ROS2
+    return hashlib.sha256(material.encode()).hexdigest()[:16]
+
+
+def _write(path: Path, text: str, mode: int = 0o644) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    path.chmod(mode)
+
+
+def _customise(root: Path) -> None:
+    """Turn a fresh debootstrap tree into a lab robot tree (runs once per cache key)."""
+    (root / "etc/hostname").unlink(missing_ok=True)  # would override --hostname
+    (root / "etc/machine-id").write_text("", encoding="utf-8")  # systemd makes one per boot
+    for key in (root / "etc/ssh").glob("ssh_host_*"):
+        key.unlink()  # every robot gets its own, pinned by the controller
+    _write(root / "etc/ssh/sshd_config.d/mklab.conf", SSHD_CONF)
+    _write(root / "usr/local/sbin/mklab-setup", SETUP_SCRIPT, 0o755)
+    _write(root / "etc/systemd/system/mklab-setup.service", SETUP_UNIT)
+    wants = root / "etc/systemd/system/multi-user.target.wants"
+    wants.mkdir(parents=True, exist_ok=True)
+    link = wants / "mklab-setup.service"
+    if not link.is_symlink():
+        link.symlink_to("/etc/systemd/system/mklab-setup.service")
+    # Units that only make sense on hardware or a console; masked so boots are quick and quiet.
+    for unit in ("getty@.service", "console-getty.service", "systemd-timesyncd.service", "apt-daily.timer",
+                 "apt-daily-upgrade.timer", "e2scrub_all.timer", "fstrim.timer"):  # fmt: skip
+        mask = root / "etc/systemd/system" / unit
+        if not mask.exists() and not mask.is_symlink():
+            mask.symlink_to("/dev/null")
+    _write(root / "opt/ros/humble/setup.bash", FAKE_SETUP_BASH)
+    _write(root / "opt/ros/humble/bin/ros2", FAKE_ROS2, 0o755)
+    _write(root / "opt/ros/humble/MAPKEEPER-LAB-FAKE-ROS", "test scaffolding of the mapkeeper robot lab\n")
+    _run("chroot", str(root), "apt-mark", "hold", *HELD)
+    _run("chroot", str(root), "apt-get", "clean")
+    for junk in (root / "var/lib/apt/lists").glob("*_*"):
+        junk.unlink()
+    shutil.rmtree(root / "usr/share/doc", ignore_errors=True)
+    shutil.rmtree(root / "usr/share/man", ignore_errors=True)
+    shutil.rmtree(root / "usr/share/locale", ignore_errors=True)
+
+
+def ensure_rootfs(dest: Path, *, cache_dir: Path = CACHE_DIR) -> tuple[Path, bool]:
+    """Restore the cached tree into ``dest`` (building the cache first when absent).
+
+    Returns ``(dest, built)``; ``built`` is True when debootstrap ran.
+    """
+    mirror = debian_mirror()
+    key = _cache_key(mirror)
+    tarball = cache_dir / f"rootfs-{SUITE}-{key}.tar.zst"
+    built = False
+    if not tarball.exists():
+        built = True
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        work = cache_dir / f"build-{key}"
+        shutil.rmtree(work, ignore_errors=True)
+        _log(f"building the robot root tree from {mirror} (debootstrap {SUITE} minbase, about a minute)")
+        t0 = time.monotonic()
+        _run("debootstrap", "--variant=minbase", f"--include={','.join(PACKAGES)}", SUITE, str(work), mirror)
+        _customise(work)
+        tmp = tarball.with_suffix(".tmp")
+        _run("tar", "-C", str(work), "--numeric-owner", "--xattrs", "-I", "zstd -T0 -3", "-cf", str(tmp), ".")
+        tmp.rename(tarball)
+        shutil.rmtree(work, ignore_errors=True)
+        for old in cache_dir.glob(f"rootfs-{SUITE}-*.tar.zst"):
+            if old != tarball:
+                old.unlink()
+        _log(f"root tree cached in {tarball} ({time.monotonic() - t0:.0f} s)")
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    _run("tar", "-C", str(dest), "--numeric-owner", "--xattrs", "-I", "zstd -T0", "-xf", str(tarball))
+    return dest, built
+
+
+def make_spec(base: Path, out: Path, *, name: str, user: str) -> Path:
+    """A lab robot's spec: the seed spec with its own name, host, user, home and the simulator backend."""
+    import yaml
+
+    data = yaml.safe_load(base.read_text(encoding="utf-8"))
+    home = f"/home/{user}"
+    data["robot"].update(name=name, host=name, user=user, home=home, workspace=f"{home}/ros2_ws")
+    data["maps"]["directory"] = f"{home}/maps"
+    data["services"]["supervisor_backend"] = "sim"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(
+        f"# Lab robot {name}: {base.name} with its own identity and the slam_toolbox simulator (no ROS 2 here).\n"
+        + yaml.safe_dump(data, sort_keys=False),
+        encoding="utf-8",
+    )
+    return out
+
+
+# ------------------------------------------------------------------------------------- namespaces
+
+
+def _netns_list() -> list[str]:
+    out = _run("ip", "netns", "list", check=False).stdout
+    return [line.split()[0] for line in out.splitlines() if line.strip()]
+
+
+def _setup_network(names: Sequence[str]) -> list[str]:
+    """Hub namespace with the bridge, one namespace per robot; returns the robots' addresses."""
+    _run("ip", "netns", "add", HUB)
+    hub = ("ip", "-n", HUB)
+    _run(*hub, "link", "set", "lo", "up")
+    _run(*hub, "link", "add", BRIDGE, "type", "bridge")
+    _run(*hub, "addr", "add", f"{HUB_ADDR}/24", "dev", BRIDGE)
+    _run(*hub, "link", "set", BRIDGE, "up")
+    addresses = []
+    for i, name in enumerate(names):
+        ns = f"{PREFIX}-{name}"
+        addr = f"{SUBNET}.{11 + i}"
+        peer = f"{PREFIX}v{i}"
+        _run("ip", "netns", "add", ns)
+        # Create the pair inside the hub, then move one end: nothing ever appears in the host namespace.
+        _run(*hub, "link", "add", peer, "type", "veth", "peer", "name", "eth0", "netns", ns)
+        _run(*hub, "link", "set", peer, "master", BRIDGE)
+        _run(*hub, "link", "set", peer, "up")
+        _run("ip", "-n", ns, "link", "set", "lo", "up")
+        _run("ip", "-n", ns, "addr", "add", f"{addr}/24", "dev", "eth0")
+        _run("ip", "-n", ns, "link", "set", "eth0", "up")
+        addresses.append(addr)
+    return addresses
+
+
+def controller_argv(argv: Sequence[str]) -> list[str]:
+    """``argv`` run as the controller: inside the hub namespace, the only one with a route to the robots."""
+    return ["nsenter", f"--net=/run/netns/{HUB}", "--", *argv]
+
+
+# ------------------------------------------------------------------------------------------ boot
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text(encoding="utf-8")
+    except OSError:
+        return []
+    return [int(x) for x in text.split()]
+
+
+def _keygen(path: Path, comment: str) -> str:
+    path.unlink(missing_ok=True)
+    path.with_suffix(".pub").unlink(missing_ok=True)
+    _run("ssh-keygen", "-q", "-t", "ed25519", "-N", "", "-C", comment, "-f", str(path))
+    return path.with_suffix(".pub").read_text(encoding="utf-8").strip()
+
+
+def _ssh_base(lab_dir: Path) -> list[str]:
+    return [
+        "ssh",
+        "-F",
+        "/dev/null",
+        "-i",
+        str(lab_dir / "id_ed25519"),
+        "-o",
+        f"UserKnownHostsFile={lab_dir / 'known_hosts'}",
+        "-o",
+        "StrictHostKeyChecking=yes",
+        "-o",
+        "BatchMode=yes",
+        "-o",
+        "ConnectTimeout=2",
+    ]
+
+
+def boot(
+    count: int,
+    *,
+    base_spec: Path = REPO / "specs" / "rosorin.yaml",
+    lab_dir: Path = LAB_DIR,
+    cache_dir: Path = CACHE_DIR,
+    timeout_s: float = 60.0,
+) -> Lab:
+    """Tear down any leftover lab, then boot ``count`` robots and wait until each answers over SSH."""
+    if os.geteuid() != 0:
+        raise LabError("the robot lab needs root (network namespaces, systemd-nspawn)")
+    for tool in ("systemd-nspawn", "debootstrap", "ip", "nsenter", "ssh", "ssh-keygen", "zstd", "tar"):
+        if shutil.which(tool) is None:
+            raise LabError(f"{tool} is not installed (bash scripts/dev.sh test installs the lab's packages)")
+    teardown(lab_dir=lab_dir)
+    lab_dir.mkdir(parents=True)
+    (lab_dir / "cp").mkdir()
+    root, _ = ensure_rootfs(lab_dir / "root", cache_dir=cache_dir)
+    names = [f"robot{i + 1}" for i in range(count)]
+    addresses = _setup_network(names)
+    authorized = _keygen(lab_dir / "id_ed25519", "mapkeeper-lab-controller")
+    known: list[str] = []
+    procs: list[tuple[str, str, str, subprocess.Popen[bytes]]] = []
+    t0 = time.monotonic()
+    for i, (name, addr) in enumerate(zip(names, addresses, strict=True)):
+        user = f"lab{i + 1}"
+        home = f"/home/{user}"
+        rdir = lab_dir / "robots" / name
+        rdir.mkdir(parents=True)
+        hostpub = _keygen(rdir / "ssh_host_ed25519_key", f"root@{name}")
+        known.append(f"{addr} {' '.join(hostpub.split()[:2])}")
+        (rdir / "authorized_keys").write_text(authorized + "\n", encoding="utf-8")
+        (rdir / "robot.env").write_text(f"ROBOT_USER={user}\nROBOT_HOME={home}\n", encoding="utf-8")
+        make_spec(base_spec, lab_dir / "specs" / f"{name}.yaml", name=name, user=user)
+        log = (rdir / "console.log").open("wb")
+        proc = subprocess.Popen(
+            [
+                "systemd-nspawn",
+                "-D",
+                str(root),
+                "--boot",
+                "--volatile=overlay",
+                "--register=no",
+                "--keep-unit",
+                f"--network-namespace-path=/run/netns/{PREFIX}-{name}",
+                f"--machine={PREFIX}-{name}",
+                f"--hostname={name}",
+                "--console=read-only",
+                f"--bind-ro={rdir}:/mklab",
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # outlives the caller on a crash; teardown finds it by name
+            preexec_fn=functools.partial(_enter_cgroups, f"{PREFIX}-{name}"),  # noqa: PLW1509
+        )
+        log.close()
+        procs.append((name, addr, user, proc))
+    (lab_dir / "known_hosts").write_text("\n".join(known) + "\n", encoding="utf-8")
+    robots: list[Robot] = []
+    deadline = t0 + timeout_s
+    for name, addr, user, proc in procs:
+        while True:
+            if proc.poll() is not None:
+                log_text = (lab_dir / "robots" / name / "console.log").read_text(errors="replace")[-3000:]
+                raise LabError(f"{name}: systemd-nspawn exited with {proc.returncode}:\n{log_text}")
+            probe = _run(
+                *controller_argv([*_ssh_base(lab_dir), f"{user}@{addr}", "sudo", "-n", "true"]),
+                check=False,
+                quiet=True,
+            )
+            if probe.returncode == 0:
+                break
+            if time.monotonic() > deadline:
+                raise LabError(f"{name} did not answer over SSH within {timeout_s:.0f} s: {probe.stderr.strip()}")
+            time.sleep(0.1)
+        leaders = _children(proc.pid)
+        robots.append(
+            Robot(
+                name=name,
+                address=addr,
+                user=user,
+                home=f"/home/{user}",
+                spec=str(lab_dir / "specs" / f"{name}.yaml"),
+                nspawn_pid=proc.pid,
+                leader_pid=leaders[0] if leaders else 0,
+            )
+        )
+    boot_s = time.monotonic() - t0
+    lab = Lab(
+        dir=str(lab_dir),
+        inventory=str(lab_dir / "inventory.yml"),
+        known_hosts=str(lab_dir / "known_hosts"),
+        key=str(lab_dir / "id_ed25519"),
+        control_path_dir=str(lab_dir / "cp"),
+        robots=tuple(robots),
+        boot_s=boot_s,
+    )
+    _write_inventory(lab)
+    (lab_dir / "lab.json").write_text(json.dumps(asdict(lab), indent=2), encoding="utf-8")
+    return lab
+
+
+def _write_inventory(lab: Lab) -> None:
+    """An Ansible inventory of the lab: group ``fleet`` with every robot, pinned host keys, the lab key."""
+    hosts = {r.name: {"ansible_host": r.address, "ansible_user": r.user, "mapkeeper_spec": r.spec} for r in lab.robots}
+    inventory = {
+        "all": {
+            "children": {
+                "fleet": {
+                    "hosts": hosts,
+                    "vars": {
+                        "ansible_ssh_private_key_file": lab.key,
+                        "ansible_ssh_common_args": (
+                            f"-F /dev/null -o UserKnownHostsFile={lab.known_hosts} -o StrictHostKeyChecking=yes"
+                        ),
+                        # The lab's FAKE ROS install has no colcon: the deploy installs the package
+                        # sources but cannot build the workspace there.
+                        "deploy_colcon_build": False,
+                    },
+                }
+            }
+        }
+    }
+    Path(lab.inventory).write_text(json.dumps(inventory, indent=2) + "\n", encoding="utf-8")
+
+
+def load_lab(lab_dir: Path = LAB_DIR) -> Lab:
+    """The lab booted by an earlier `up` (from its lab.json)."""
+    raw = json.loads((lab_dir / "lab.json").read_text(encoding="utf-8"))
+    raw["robots"] = tuple(Robot(**r) for r in raw["robots"])
+    return Lab(**raw)
+
+
+def robot_exec(robot: Robot, argv: Sequence[str]) -> subprocess.CompletedProcess[str]:
+    """Run ``argv`` inside a robot's namespaces as root, e.g. ``systemctl is-active X`` (no SSH)."""
+    return _run("nsenter", "-t", str(robot.leader_pid), "-a", "--", *argv, check=False, quiet=True)
+
+
+# -------------------------------------------------------------------------------------- teardown
+
+
+def _pids_with(pattern: str) -> list[int]:
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if pattern in cmd:
+            pids.append(int(proc.name))
+    return pids
+
+
+def _kill_and_wait(pids: Sequence[int], sig: int, wait_s: float) -> list[int]:
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, sig)
+    end = time.monotonic() + wait_s
+    alive = list(pids)
+    while alive and time.monotonic() < end:
+        time.sleep(0.05)
+        alive = [p for p in alive if Path(f"/proc/{p}").exists() and not _is_zombie(p)]
+    return alive
+
+
+def _is_zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1].startswith("Z")
+    except (OSError, IndexError):
+        return True
+
+
+CGROUP_ROOTS = (Path("/sys/fs/cgroup/systemd"), Path("/sys/fs/cgroup/unified"), Path("/sys/fs/cgroup"))
+
+
+def _cgroup_homes(machine: str) -> list[Path]:
+    """Where a container's own cgroup goes: one per hierarchy systemd uses (v1 name=systemd, unified)."""
+    roots = [r for r in CGROUP_ROOTS if (r / "cgroup.procs").exists()]
+    if Path("/sys/fs/cgroup/systemd/cgroup.procs").exists():  # hybrid v1: not the v1 tmpfs itself
+        roots = [r for r in roots if r != Path("/sys/fs/cgroup")]
+    return [r / machine for r in roots]
+
+
+def _enter_cgroups(machine: str) -> None:
+    """Run in the child before exec: nspawn --keep-unit puts payload/ and supervisor/ below its own
+    cgroup, so each container needs a cgroup of its own or they would share one tree."""
+    for home in _cgroup_homes(machine):
+        home.mkdir(exist_ok=True)
+        (home / "cgroup.procs").write_text("0\n")
+
+
+def _remove_empty_cgroups() -> list[str]:
+    """Remove the (empty) cgroups of lab containers, deepest first."""
+    removed = []
+    for root in CGROUP_ROOTS:
+        if not root.is_dir():
+            continue
+        for top in root.glob(f"{PREFIX}-*"):
+            for dirpath, _, _ in os.walk(top, topdown=False):
+                with contextlib.suppress(OSError):
+                    Path(dirpath).rmdir()
+                    removed.append(dirpath)
+    return removed
+
+
+def teardown(*, lab_dir: Path = LAB_DIR) -> dict[str, int]:
+    """Remove every trace of a lab (this one or a crashed one): idempotent, by the ``mklab`` prefix."""
+    counts = {"control_sockets": 0, "containers": 0, "netns_pids": 0, "netns": 0, "propagate": 0, "cgroups": 0}
+    cp = lab_dir / "cp"
+    if cp.is_dir():
+        for sock in cp.iterdir():
+            _run("ssh", "-F", "/dev/null", "-o", f"ControlPath={sock}", "-O", "exit", "lab", check=False, quiet=True)
+            counts["control_sockets"] += 1
+    nspawns = [p for p in _pids_with(f"--machine={PREFIX}-") if _is_nspawn(p)]
+    counts["containers"] = len(nspawns)
+    alive = _kill_and_wait(nspawns, signal.SIGTERM, 15.0)  # nspawn asks the container's systemd to halt
+    _kill_and_wait(alive, signal.SIGKILL, 5.0)
+    for ns in _netns_list():
+        if not ns.startswith(f"{PREFIX}-"):
+            continue
+        pids = [int(p) for p in _run("ip", "netns", "pids", ns, check=False).stdout.split()]
+        counts["netns_pids"] += len(pids)
+        alive = _kill_and_wait(pids, signal.SIGTERM, 3.0)
+        _kill_and_wait(alive, signal.SIGKILL, 3.0)
+        _run("ip", "netns", "del", ns, check=False)
+        counts["netns"] += 1
+    if PROPAGATE.is_dir():
+        for d in PROPAGATE.glob(f"{PREFIX}-*"):
+            shutil.rmtree(d, ignore_errors=True)
+            counts["propagate"] += 1
+    counts["cgroups"] = len(_remove_empty_cgroups())
+    if lab_dir.exists():
+        shutil.rmtree(lab_dir, ignore_errors=True)
+    return counts
+
+
+def _is_nspawn(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip() == "systemd-nspawn"
+    except OSError:
+        return False
+
+
+def leftovers() -> list[str]:
+    """Everything of a lab still on this machine (empty after a clean teardown)."""
+    found = [f"netns {ns}" for ns in _netns_list() if ns.startswith(f"{PREFIX}-")]
+    found += [f"process {p}" for p in _pids_with(f"--machine={PREFIX}-") if _is_nspawn(p)]
+    if PROPAGATE.is_dir():
+        found += [f"propagate {d}" for d in PROPAGATE.glob(f"{PREFIX}-*")]
+    for root in CGROUP_ROOTS:
+        found += [f"cgroup {d}" for d in root.glob(f"{PREFIX}-*")] if root.is_dir() else []
+    mounts = Path("/proc/self/mountinfo").read_text(encoding="utf-8")
+    found += [f"mount {line.split()[4]}" for line in mounts.splitlines() if str(LAB_DIR) in line.split()[4]]
+    if LAB_DIR.exists():
+        found.append(f"folder {LAB_DIR}")
+    return found
+
+
+@contextlib.contextmanager
+def running(count: int, **kw: Any) -> Iterator[Lab]:
+    """A booted lab for the duration of a ``with`` block; always torn down."""
+    try:
+        yield boot(count, **kw)
+    finally:
+        teardown(lab_dir=kw.get("lab_dir", LAB_DIR))
+
+
+# ------------------------------------------------------------------------------------------- CLI
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The lab's command line (see the module docstring)."""
+    parser = argparse.ArgumentParser(prog="robotlab", description=__doc__.split("\n\n")[0] if __doc__ else None)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("rootfs", help="build (when absent) and restore the cached root tree; print timings")
+    up = sub.add_parser("up", help="boot robots (tears down a leftover lab first)")
+    up.add_argument("--robots", type=int, default=1)
+    sh = sub.add_parser("ssh", help="ssh to a booted robot through the hub namespace")
+    sh.add_argument("name")
+    sh.add_argument("command", nargs="*")
+    sub.add_parser("down", help="tear down (idempotent; cleans a crashed lab by the mklab prefix)")
+    sub.add_parser("leftovers", help="list what a lab left behind; exit 1 if anything")
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd == "rootfs":
+            t0 = time.monotonic()
+            dest, built = ensure_rootfs(LAB_DIR / "root-check")
+            took = time.monotonic() - t0
+            size = _run("du", "-sm", str(dest)).stdout.split()[0]
+            shutil.rmtree(dest)
+            print(f"root tree {'built and ' if built else ''}restored in {took:.1f} s ({size} MB)")
+        elif args.cmd == "up":
+            lab = boot(args.robots)
+            print(f"{len(lab.robots)} robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
+            for r in lab.robots:
+                print(f"  {r.name} {r.user}@{r.address} spec {r.spec}")
+            print(f"inventory: {lab.inventory}  (run ansible inside the hub: nsenter --net=/run/netns/{HUB})")
+        elif args.cmd == "ssh":
+            lab = load_lab()
+            r = lab.robot(args.name)
+            cmd = controller_argv([*_ssh_base(Path(lab.dir)), f"{r.user}@{r.address}", *args.command])
+            return subprocess.call(cmd)
+        elif args.cmd == "down":
+            print(json.dumps(teardown()))
+            rest = leftovers()
+            if rest:
+                print("left behind: " + ", ".join(rest))
+                return 1
+        elif args.cmd == "leftovers":
+            rest = leftovers()
+            print("\n".join(rest) if rest else "nothing left behind")
+            return 1 if rest else 0
+    except LabError as exc:
+        sys.stderr.write(f"robotlab: {exc}\n")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
