@@ -106,6 +106,7 @@ fi
 install -d -m 700 -o "$ROBOT_USER" -g "$ROBOT_USER" "$ROBOT_HOME/.ssh"
 install -m 600 -o "$ROBOT_USER" -g "$ROBOT_USER" /mklab/authorized_keys "$ROBOT_HOME/.ssh/authorized_keys"
 echo "$ROBOT_USER ALL=(ALL) NOPASSWD:ALL" > /etc/sudoers.d/mklab-robot
+grep -q " $(hostname)\$" /etc/hosts || echo "127.0.1.1 $(hostname)" >> /etc/hosts
 chmod 440 /etc/sudoers.d/mklab-robot
 """
 
@@ -114,11 +115,11 @@ SETUP_UNIT = """\
 [Unit]
 Description=mapkeeper lab: robot identity from /mklab
 Before=ssh.service
-ConditionPathExists=/mklab/robot.env
+ConditionPathExists=/mklab/setup.sh
 
 [Service]
 Type=oneshot
-ExecStart=/usr/local/sbin/mklab-setup
+ExecStart=/bin/sh /mklab/setup.sh
 RemainAfterExit=yes
 
 [Install]
@@ -149,6 +150,32 @@ FAKE_ROS2 = """\
 echo "fake ros2 (mapkeeper lab scaffolding): $*"
 trap 'exit 0' TERM INT
 while :; do sleep 3600 & wait $!; done
+"""
+
+
+FAKE_COLCON = r"""#!/bin/sh
+# FAKE `colcon` of the mapkeeper robot lab (TEST SCAFFOLDING): `colcon build [--packages-select P...]`
+# copies each src/P/{config,launch} to install/P/share/P/ and writes install/setup.bash, which is all
+# the units and launch files of the test robots look at.
+set -eu
+[ "${1:-}" = build ] || { echo "fake colcon: only 'build'" >&2; exit 2; }
+shift
+pkgs=""
+while [ $# -gt 0 ]; do
+  case $1 in
+    --packages-select) shift; while [ $# -gt 0 ] && [ "${1#-}" = "$1" ]; do pkgs="$pkgs $1"; shift; done ;;
+    *) shift ;;
+  esac
+done
+[ -n "$pkgs" ] || pkgs=$(ls src)
+for p in $pkgs; do
+  mkdir -p "install/$p/share/$p"
+  for d in config launch; do
+    if [ -d "src/$p/$d" ]; then rm -rf "install/$p/share/$p/$d"; cp -r "src/$p/$d" "install/$p/share/$p/"; fi
+  done
+  echo "fake colcon (mapkeeper lab scaffolding): built $p"
+done
+echo "# FAKE colcon install of the mapkeeper robot lab (test scaffolding)" > install/setup.bash
 """
 
 
@@ -234,8 +261,8 @@ def debian_mirror() -> str:
 
 
 def _cache_key(mirror: str) -> str:
-    material = "\n".join([SUITE, mirror, *PACKAGES, *HELD, TREE_VERSION, SETUP_SCRIPT, SETUP_UNIT, SSHD_CONF])
-    material += FAKE_SETUP_BASH + FAKE_ROS2
+    material = "\n".join([SUITE, mirror, *PACKAGES, *HELD, TREE_VERSION, SETUP_UNIT, SSHD_CONF])
+    material += FAKE_SETUP_BASH + FAKE_ROS2 + FAKE_COLCON
     return hashlib.sha256(material.encode()).hexdigest()[:16]
 
 
@@ -252,7 +279,6 @@ def _customise(root: Path) -> None:
     for key in (root / "etc/ssh").glob("ssh_host_*"):
         key.unlink()  # every robot gets its own, pinned by the controller
     _write(root / "etc/ssh/sshd_config.d/mklab.conf", SSHD_CONF)
-    _write(root / "usr/local/sbin/mklab-setup", SETUP_SCRIPT, 0o755)
     _write(root / "etc/systemd/system/mklab-setup.service", SETUP_UNIT)
     wants = root / "etc/systemd/system/multi-user.target.wants"
     wants.mkdir(parents=True, exist_ok=True)
@@ -267,6 +293,7 @@ def _customise(root: Path) -> None:
             mask.symlink_to("/dev/null")
     _write(root / "opt/ros/humble/setup.bash", FAKE_SETUP_BASH)
     _write(root / "opt/ros/humble/bin/ros2", FAKE_ROS2, 0o755)
+    _write(root / "opt/ros/humble/bin/colcon", FAKE_COLCON, 0o755)
     _write(root / "opt/ros/humble/MAPKEEPER-LAB-FAKE-ROS", "test scaffolding of the mapkeeper robot lab\n")
     _run("chroot", str(root), "apt-mark", "hold", *HELD)
     _run("chroot", str(root), "apt-get", "clean")
@@ -434,6 +461,7 @@ def boot(
         hostpub = _keygen(rdir / "ssh_host_ed25519_key", f"root@{name}")
         known.append(f"{addr} {' '.join(hostpub.split()[:2])}")
         (rdir / "authorized_keys").write_text(authorized + "\n", encoding="utf-8")
+        (rdir / "setup.sh").write_text(SETUP_SCRIPT, encoding="utf-8")
         (rdir / "robot.env").write_text(f"ROBOT_USER={user}\nROBOT_HOME={home}\n", encoding="utf-8")
         make_spec(base_spec, lab_dir / "specs" / f"{name}.yaml", name=name, user=user)
         log = (rdir / "console.log").open("wb")

@@ -1,0 +1,77 @@
+---
+- name: Create mapkeeper's folders on the robot
+  ansible.builtin.file:
+    path: "{{ item }}"
+    state: directory
+    owner: root
+    group: root
+    mode: "0755"
+  loop:
+    - "{{ mapkeeper_prefix }}"
+    - "{{ mapkeeper_prefix }}/wheels"
+  become: true
+
+- name: Copy the dependency wheels for this robot's platform
+  ansible.builtin.copy:
+    src: "{{ mapkeeper_work_dir }}/wheelhouse/{{ mapkeeper_platform.key }}/"
+    dest: "{{ mapkeeper_prefix }}/wheels/"
+    owner: root
+    group: root
+    mode: "0644"
+  become: true
+  register: mapkeeper_install_deps_copy
+
+- name: Copy mapkeeper's wheel
+  ansible.builtin.copy:
+    src: "{{ mapkeeper_wheel }}"
+    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_wheel | basename }}"
+    owner: root
+    group: root
+    mode: "0644"
+  become: true
+  register: mapkeeper_install_wheel_copy
+
+- name: Create the venv (with the distro's packages visible)
+  ansible.builtin.command:
+    argv: [/usr/bin/python3, -m, venv, --system-site-packages, "{{ mapkeeper_venv }}"]
+    creates: "{{ mapkeeper_venv }}/bin/python"
+  become: true
+  register: mapkeeper_install_venv
+
+- name: Install mapkeeper and its dependencies offline
+  ansible.builtin.command:
+    argv:
+      - "{{ mapkeeper_venv }}/bin/python"
+      - -m
+      - pip
+      - install
+      - --no-index
+      - --disable-pip-version-check
+      - --find-links
+      - "{{ mapkeeper_prefix }}/wheels"
+      - "mapkeeper=={{ (mapkeeper_wheel | basename).split('-')[1] }}"
+  become: true
+  register: mapkeeper_install_pip
+  changed_when: "'Successfully installed' in mapkeeper_install_pip.stdout"
+
+- name: Reinstall mapkeeper when its wheel changed under the same version
+  ansible.builtin.command:
+    argv:
+      - "{{ mapkeeper_venv }}/bin/python"
+      - -m
+      - pip
+      - install
+      - --no-index
+      - --no-deps
+      - --force-reinstall
+      - --disable-pip-version-check
+      - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_wheel | basename }}"
+  become: true
+  when:
+    - mapkeeper_install_wheel_copy is changed
+    - mapkeeper_install_pip is not changed
+  changed_when: true
+
+- name: Record whether mapkeeper changed on this robot
+  ansible.builtin.set_fact:
+    mapkeeper_install_changed: "{{ mapkeeper_install_wheel_copy is changed or mapkeeper_install_pip is changed }}"
