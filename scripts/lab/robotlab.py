@@ -389,8 +389,51 @@ def _setup_network(names: Sequence[str]) -> list[str]:
 
 
 def controller_argv(argv: Sequence[str]) -> list[str]:
-    """``argv`` run as the controller: inside the hub namespace, the only one with a route to the robots."""
+    """``argv`` run inside the hub namespace, the only one with a route to the robots."""
     return ["nsenter", f"--net=/run/netns/{HUB}", "--", *argv]
+
+
+def proxy_command() -> str:
+    """ssh ProxyCommand that reaches a robot through the hub namespace.
+
+    The controller (ansible-playbook, pip on the controller) stays in the host's namespace with its
+    own network; only this relay enters the hub, so the robots' namespaces still have no route out.
+    """
+    return f"nsenter --net=/run/netns/{HUB} -- {sys.executable} {Path(__file__).resolve()} proxy %h %p"
+
+
+def _proxy(host: str, port: int) -> int:
+    """Relay stdin/stdout to host:port (what ``ssh -o ProxyCommand`` needs); no extra packages."""
+    import selectors
+    import socket
+
+    sock = socket.create_connection((host, port), timeout=10)
+    sock.settimeout(None)
+    sel = selectors.DefaultSelector()
+    stdin, stdout = sys.stdin.buffer.fileno(), sys.stdout.buffer.fileno()
+    sel.register(stdin, selectors.EVENT_READ)
+    sel.register(sock, selectors.EVENT_READ)
+    open_in = True
+    while True:
+        for key, _ in sel.select():
+            if key.fileobj == stdin:
+                data = os.read(stdin, 65536)
+                if not data:
+                    sel.unregister(stdin)
+                    sock.shutdown(socket.SHUT_WR)
+                    open_in = False
+                    continue
+                sock.sendall(data)
+            else:
+                data = sock.recv(65536)
+                if not data:
+                    return 0
+                view = memoryview(data)
+                while view:
+                    n = os.write(stdout, view)
+                    view = view[n:]
+        if not open_in and not sel.get_map():
+            return 0
 
 
 # ------------------------------------------------------------------------------------------ boot
@@ -416,6 +459,8 @@ def _ssh_base(lab_dir: Path) -> list[str]:
         "ssh",
         "-F",
         "/dev/null",
+        "-o",
+        f"ProxyCommand={proxy_command()}",
         "-i",
         str(lab_dir / "id_ed25519"),
         "-o",
@@ -497,7 +542,11 @@ def boot(
                 log_text = (lab_dir / "robots" / name / "console.log").read_text(errors="replace")[-3000:]
                 raise LabError(f"{name}: systemd-nspawn exited with {proc.returncode}:\n{log_text}")
             probe = _run(
-                *controller_argv([*_ssh_base(lab_dir), f"{user}@{addr}", "sudo", "-n", "true"]),
+                *_ssh_base(lab_dir),
+                f"{user}@{addr}",
+                "sudo",
+                "-n",
+                "true",
                 check=False,
                 quiet=True,
             )
@@ -544,11 +593,9 @@ def _write_inventory(lab: Lab) -> None:
                     "vars": {
                         "ansible_ssh_private_key_file": lab.key,
                         "ansible_ssh_common_args": (
-                            f"-F /dev/null -o UserKnownHostsFile={lab.known_hosts} -o StrictHostKeyChecking=yes"
+                            f"-F /dev/null -o UserKnownHostsFile={lab.known_hosts} -o StrictHostKeyChecking=yes "
+                            f"-o 'ProxyCommand={proxy_command()}'"
                         ),
-                        # The lab's FAKE ROS install has no colcon: the deploy installs the package
-                        # sources but cannot build the workspace there.
-                        "deploy_colcon_build": False,
                     },
                 }
             }
@@ -715,7 +762,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     sh.add_argument("command", nargs="*")
     sub.add_parser("down", help="tear down (idempotent; cleans a crashed lab by the mklab prefix)")
     sub.add_parser("leftovers", help="list what a lab left behind; exit 1 if anything")
+    px = sub.add_parser("proxy", help="(ssh ProxyCommand) relay stdin/stdout to HOST PORT")
+    px.add_argument("host")
+    px.add_argument("port", type=int)
     args = parser.parse_args(argv)
+    if args.cmd == "proxy":
+        return _proxy(args.host, args.port)
     try:
         if args.cmd == "rootfs":
             t0 = time.monotonic()
@@ -729,11 +781,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{len(lab.robots)} robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
             for r in lab.robots:
                 print(f"  {r.name} {r.user}@{r.address} spec {r.spec}")
-            print(f"inventory: {lab.inventory}  (run ansible inside the hub: nsenter --net=/run/netns/{HUB})")
+            print(f"inventory: {lab.inventory}")
         elif args.cmd == "ssh":
             lab = load_lab()
             r = lab.robot(args.name)
-            cmd = controller_argv([*_ssh_base(Path(lab.dir)), f"{r.user}@{r.address}", *args.command])
+            cmd = [*_ssh_base(Path(lab.dir)), f"{r.user}@{r.address}", *args.command]
             return subprocess.call(cmd)
         elif args.cmd == "down":
             print(json.dumps(teardown()))

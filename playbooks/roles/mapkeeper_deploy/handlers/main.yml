@@ -14,7 +14,7 @@
     executable: /bin/bash
   become: true
   become_user: "{{ mapkeeper_robot.user }}"
-  when: deploy_colcon_build | bool
+  when: mapkeeper_deploy_colcon_build | bool
   changed_when: true
 
 - name: Mapkeeper restart changed services
@@ -22,4 +22,4 @@
     name: "{{ item }}.service"
     state: restarted
   become: true
-  loop: "{{ deploy_restart }}"
+  loop: "{{ mapkeeper_deploy_restart }}"

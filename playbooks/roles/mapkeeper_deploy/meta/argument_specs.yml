@@ -9,15 +9,15 @@ argument_specs:
         `systemd-analyze verify`. Restarts only the services whose files changed. Held packages are never touched;
         the play fails if their count changed.
     options:
-      deploy_colcon_build:
+      mapkeeper_deploy_colcon_build:
         type: bool
         default: true
         description: Run `colcon build --packages-select <package>` when config/ or launch/ changed.
-      deploy_unit_staging:
+      mapkeeper_deploy_unit_staging:
         type: path
         default: /var/lib/mapkeeper/units
         description: Robot folder where the rendered units are staged for verification.
-      deploy_started_services:
+      mapkeeper_deploy_started_services:
         type: list
         elements: str
         choices: [base, navigation, exploration, supervisor]

@@ -11,4 +11,4 @@ galaxy_info:
     - name: Debian
       versions: [bookworm]
 dependencies:
-  - role: mapkeeper_common
+  - role: mapkeeper

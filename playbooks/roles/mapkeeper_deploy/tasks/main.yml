@@ -4,7 +4,7 @@
     argv: [dpkg, --get-selections]
   changed_when: false
   check_mode: false
-  register: deploy_selections_before
+  register: mapkeeper_deploy_selections_before
 
 - name: Render the robot's files on the controller
   ansible.builtin.command:
@@ -26,11 +26,11 @@
     rendered: "{{ mapkeeper_work_dir }}/render/{{ inventory_hostname }}"
     manifest: "{{ lookup('ansible.builtin.file', rendered ~ '/MANIFEST.json') | from_json }}"
   ansible.builtin.set_fact:
-    deploy_rendered: "{{ rendered }}"
-    deploy_ros_files: "{{ manifest.keys() | select('match', '^(config|launch)/') | list }}"
-    deploy_scripts: "{{ manifest.keys() | select('match', '^scripts/') | list }}"
-    deploy_units: "{{ manifest.keys() | select('match', '^systemd/') | list }}"
-    deploy_package_dir: "{{ mapkeeper_robot.workspace }}/src/{{ mapkeeper_robot.package }}"
+    mapkeeper_deploy_rendered: "{{ rendered }}"
+    mapkeeper_deploy_ros_files: "{{ manifest.keys() | select('match', '^(config|launch)/') | list }}"
+    mapkeeper_deploy_scripts: "{{ manifest.keys() | select('match', '^scripts/') | list }}"
+    mapkeeper_deploy_units: "{{ manifest.keys() | select('match', '^systemd/') | list }}"
+    mapkeeper_deploy_package_dir: "{{ mapkeeper_robot.workspace }}/src/{{ mapkeeper_robot.package }}"
 
 - name: Install mapkeeper
   ansible.builtin.include_role:
@@ -44,8 +44,8 @@
     group: "{{ mapkeeper_robot.user }}"
     mode: "0755"
   loop:
-    - "{{ deploy_package_dir }}/config"
-    - "{{ deploy_package_dir }}/launch"
+    - "{{ mapkeeper_deploy_package_dir }}/config"
+    - "{{ mapkeeper_deploy_package_dir }}/launch"
     - "{{ mapkeeper_robot.home }}/setup"
     - "{{ mapkeeper_maps.directory }}"
   become: true
@@ -59,32 +59,32 @@
     mode: "0755"
   loop:
     - "{{ mapkeeper_spec_dir }}"
-    - "{{ deploy_unit_staging }}"
+    - "{{ mapkeeper_deploy_unit_staging }}"
     - "{{ mapkeeper_prefix }}/bin"
   become: true
 
 - name: Install the config and launch files into the workspace package
   ansible.builtin.copy:
-    src: "{{ deploy_rendered }}/{{ item }}"
-    dest: "{{ deploy_package_dir }}/{{ item }}"
+    src: "{{ mapkeeper_deploy_rendered }}/{{ item }}"
+    dest: "{{ mapkeeper_deploy_package_dir }}/{{ item }}"
     owner: "{{ mapkeeper_robot.user }}"
     group: "{{ mapkeeper_robot.user }}"
     mode: "0644"
-  loop: "{{ deploy_ros_files }}"
+  loop: "{{ mapkeeper_deploy_ros_files }}"
   become: true
-  register: deploy_ros_copy
+  register: mapkeeper_deploy_ros_copy
   notify:
     - Mapkeeper rebuild workspace
     - Mapkeeper restart changed services
 
 - name: Install the scripts into ~/setup
   ansible.builtin.copy:
-    src: "{{ deploy_rendered }}/{{ item }}"
+    src: "{{ mapkeeper_deploy_rendered }}/{{ item }}"
     dest: "{{ mapkeeper_robot.home }}/setup/{{ item | basename }}"
     owner: "{{ mapkeeper_robot.user }}"
     group: "{{ mapkeeper_robot.user }}"
     mode: "0755"
-  loop: "{{ deploy_scripts }}"
+  loop: "{{ mapkeeper_deploy_scripts }}"
   become: true
 
 - name: Install the spec the robot's mapkeeper reads
@@ -95,7 +95,7 @@
     group: root
     mode: "0644"
   become: true
-  register: deploy_spec_copy
+  register: mapkeeper_deploy_spec_copy
   notify: Mapkeeper restart changed services
 
 - name: Install the unit checker
@@ -109,39 +109,39 @@
 
 - name: Stage the rendered units (each is verified next to the others)
   ansible.builtin.copy:
-    src: "{{ deploy_rendered }}/{{ item }}"
-    dest: "{{ deploy_unit_staging }}/{{ item | basename }}"
+    src: "{{ mapkeeper_deploy_rendered }}/{{ item }}"
+    dest: "{{ mapkeeper_deploy_unit_staging }}/{{ item | basename }}"
     owner: root
     group: root
     mode: "0644"
-  loop: "{{ deploy_units }}"
+  loop: "{{ mapkeeper_deploy_units }}"
   become: true
 
 - name: Install the units (systemd-analyze verify first)
   ansible.builtin.copy:
-    src: "{{ deploy_rendered }}/{{ item }}"
+    src: "{{ mapkeeper_deploy_rendered }}/{{ item }}"
     dest: "/etc/systemd/system/{{ item | basename }}"
     owner: root
     group: root
     mode: "0644"
-    validate: "{{ mapkeeper_prefix }}/bin/mapkeeper-verify-unit %s {{ item | basename }} {{ deploy_unit_staging }}"
-  loop: "{{ deploy_units }}"
+    validate: "{{ mapkeeper_prefix }}/bin/mapkeeper-verify-unit %s {{ item | basename }} {{ mapkeeper_deploy_unit_staging }}"
+  loop: "{{ mapkeeper_deploy_units }}"
   become: true
-  register: deploy_unit_copy
+  register: mapkeeper_deploy_unit_copy
   notify:
     - Mapkeeper daemon-reload
     - Mapkeeper restart changed services
 
 - name: Work out which services restart (only those whose files changed)
   vars:
-    by_role: "{{ deploy_started_services | map('extract', mapkeeper_services) | list }}"
+    by_role: "{{ mapkeeper_deploy_started_services | map('extract', mapkeeper_services) | list }}"
     changed_units: >-
-      {{ deploy_unit_copy.results | select('changed') | map(attribute='item') | map('basename')
+      {{ mapkeeper_deploy_unit_copy.results | select('changed') | map(attribute='item') | map('basename')
          | map('regex_replace', '\.service$', '') | list }}
-    nav: "{{ [mapkeeper_services.navigation] if deploy_ros_copy is changed else [] }}"
-    sup: "{{ [mapkeeper_services.supervisor] if (deploy_spec_copy is changed or mapkeeper_install_changed | bool) else [] }}"
+    nav: "{{ [mapkeeper_services.navigation] if mapkeeper_deploy_ros_copy is changed else [] }}"
+    sup: "{{ [mapkeeper_services.supervisor] if (mapkeeper_deploy_spec_copy is changed or mapkeeper_install_changed | bool) else [] }}"
   ansible.builtin.set_fact:
-    deploy_restart: "{{ by_role | select('in', changed_units + nav + sup) | list }}"
+    mapkeeper_deploy_restart: "{{ by_role | select('in', changed_units + nav + sup) | list }}"
 
 - name: Apply the changes (reload, rebuild, restart) before checking the services
   ansible.builtin.meta: flush_handlers
@@ -151,7 +151,7 @@
     name: "{{ mapkeeper_services[item] }}.service"
     enabled: true
     state: started
-  loop: "{{ deploy_started_services }}"
+  loop: "{{ mapkeeper_deploy_started_services }}"
   become: true
 
 - name: Count the held packages again
@@ -159,12 +159,12 @@
     argv: [dpkg, --get-selections]
   changed_when: false
   check_mode: false
-  register: deploy_selections_after
+  register: mapkeeper_deploy_selections_after
 
 - name: Check that no held package was touched
   vars:
-    before: "{{ deploy_selections_before.stdout_lines | select('search', '\\shold$') | list }}"
-    after: "{{ deploy_selections_after.stdout_lines | select('search', '\\shold$') | list }}"
+    before: "{{ mapkeeper_deploy_selections_before.stdout_lines | select('search', '\\shold$') | list }}"
+    after: "{{ mapkeeper_deploy_selections_after.stdout_lines | select('search', '\\shold$') | list }}"
   ansible.builtin.assert:
     that: before == after
     fail_msg: "{{ inventory_hostname }}: held packages changed during the deploy: {{ before | symmetric_difference(after) }}"

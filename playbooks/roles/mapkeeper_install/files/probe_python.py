@@ -5,6 +5,7 @@ distribution names the robot's distro may already provide (numpy, PyYAML, ...); 
 used from the system through --system-site-packages and pinned in the wheelhouse's constraints.
 """
 
+import contextlib
 import importlib.metadata
 import json
 import platform
@@ -12,15 +13,13 @@ import sys
 
 found = {}
 for name in sys.argv[1:]:
-    try:
+    with contextlib.suppress(importlib.metadata.PackageNotFoundError):
         found[name] = importlib.metadata.version(name)
-    except importlib.metadata.PackageNotFoundError:
-        pass
 print(
     json.dumps(
         {
             "machine": platform.machine(),
-            "python": "%d.%d" % sys.version_info[:2],
+            "python": "{}.{}".format(*sys.version_info[:2]),
             "libc": "-".join(platform.libc_ver()),
             "system": found,
         }

@@ -9,22 +9,31 @@
   loop:
     - "{{ mapkeeper_prefix }}"
     - "{{ mapkeeper_prefix }}/wheels"
+    - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}"
   become: true
 
 - name: Copy the dependency wheels for this robot's platform
   ansible.builtin.copy:
-    src: "{{ mapkeeper_work_dir }}/wheelhouse/{{ mapkeeper_platform.key }}/"
-    dest: "{{ mapkeeper_prefix }}/wheels/"
+    src: "{{ mapkeeper_install_wheelhouse.deps }}"
+    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}.tar"
     owner: root
     group: root
     mode: "0644"
   become: true
-  register: mapkeeper_install_deps_copy
+
+- name: Unpack the dependency wheels
+  ansible.builtin.unarchive:
+    src: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}.tar"
+    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}"
+    remote_src: true
+    creates: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}/{{ mapkeeper_install_wheelhouse.deps_files | first }}"
+  become: true
+  when: mapkeeper_install_wheelhouse.deps_files | length > 0
 
 - name: Copy mapkeeper's wheel
   ansible.builtin.copy:
-    src: "{{ mapkeeper_wheel }}"
-    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_wheel | basename }}"
+    src: "{{ mapkeeper_install_wheelhouse.wheel }}"
+    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_wheelhouse.wheel | basename }}"
     owner: root
     group: root
     mode: "0644"
@@ -36,7 +45,6 @@
     argv: [/usr/bin/python3, -m, venv, --system-site-packages, "{{ mapkeeper_venv }}"]
     creates: "{{ mapkeeper_venv }}/bin/python"
   become: true
-  register: mapkeeper_install_venv
 
 - name: Install mapkeeper and its dependencies offline
   ansible.builtin.command:
@@ -49,7 +57,9 @@
       - --disable-pip-version-check
       - --find-links
       - "{{ mapkeeper_prefix }}/wheels"
-      - "mapkeeper=={{ (mapkeeper_wheel | basename).split('-')[1] }}"
+      - --find-links
+      - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}"
+      - "mapkeeper=={{ mapkeeper_install_wheelhouse.version }}"
   become: true
   register: mapkeeper_install_pip
   changed_when: "'Successfully installed' in mapkeeper_install_pip.stdout"
@@ -65,7 +75,7 @@
       - --no-deps
       - --force-reinstall
       - --disable-pip-version-check
-      - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_wheel | basename }}"
+      - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_wheelhouse.wheel | basename }}"
   become: true
   when:
     - mapkeeper_install_wheel_copy is changed

@@ -1,8 +1,8 @@
 ---
 galaxy_info:
-  role_name: mapkeeper_common
+  role_name: mapkeeper_maps
   author: mapkeeper
-  description: Loads a robot's mapkeeper spec on the controller and sets the on-robot paths every other role uses.
+  description: The robot's map store through mapkeeper - first map, backups, restores, keepout masks.
   license: Apache-2.0
   min_ansible_version: "2.16"
   platforms:
@@ -10,4 +10,5 @@ galaxy_info:
       versions: [jammy]
     - name: Debian
       versions: [bookworm]
-dependencies: []
+dependencies:
+  - role: mapkeeper
