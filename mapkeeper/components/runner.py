@@ -198,9 +198,7 @@ class Runner:
         self.backend_calls += 1
         try:
             if isinstance(a, LoadGraph):
-                missing = [
-                    Path(a.filename + s).name for s in (".posegraph", ".data") if not Path(a.filename + s).exists()
-                ]
+                missing = [Path(a.filename + s).name for s in (".posegraph", ".data") if not Path(a.filename + s).exists()]
                 if missing:
                     where = Path(a.filename).parent
                     return GraphResult(now, False, error=f"no kept graph: {' and '.join(missing)} missing in {where}")
