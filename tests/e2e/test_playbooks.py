@@ -1,0 +1,213 @@
+"""The playbooks against real robots: booted systemd containers reached over SSH with pinned host keys.
+
+The tests run in file order and build on each other (one lab per session): deploy one robot, prove
+idempotence and drift reporting, install its first map, deploy the fleet, back up robot1 and restore
+the bundle on robot2, then show that a bad bundle leaves robot2's kept map and navigation as they were.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import tarfile
+from pathlib import Path
+
+import pytest
+
+from tests.e2e.conftest import ROBOTS, LabControl
+
+SERVICES = ("rosorin-base", "rosorin-nav", "rosorin-mapkeeper")
+ORIGINAL = "room_20260928"
+
+
+def _first_map(folder: Path) -> Path:
+    """A first map as slam_toolbox + map_saver leave it: graph pair, PGM image and its YAML (a 2 x 1.5 m room)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    w, h = 40, 30
+    rows = []
+    for y in range(h):
+        rows.append(bytes(0 if x in (0, w - 1) or y in (0, h - 1) else 254 for x in range(w)))
+    (folder / f"{ORIGINAL}.pgm").write_bytes(b"P5\n%d %d\n255\n" % (w, h) + b"".join(rows))
+    (folder / f"{ORIGINAL}.yaml").write_text(
+        f"image: {ORIGINAL}.pgm\nmode: trinary\nresolution: 0.05\norigin: [-1.0, -0.75, 0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        encoding="utf-8",
+    )
+    # Pose-graph bytes stand for slam_toolbox's boost archives: the store only moves and checksums them.
+    (folder / f"{ORIGINAL}.posegraph").write_bytes(bytes(range(256)) * 160)
+    (folder / f"{ORIGINAL}.data").write_bytes(bytes(reversed(range(256))) * 24)
+    return folder
+
+
+def _units_active(lab: LabControl, robot: str) -> None:
+    assert lab.active(robot, SERVICES) == ["active"] * len(SERVICES), lab.out(
+        robot, "systemctl status --no-pager rosorin-base rosorin-nav rosorin-mapkeeper | tail -40 || true"
+    )
+
+
+def test_deploy_installs_files_units_and_the_supervisor(lab: LabControl) -> None:
+    r = lab.play("deploy.yml", limit="robot1")
+    assert r.rc == 0, r.out[-4000:]
+    assert r.failed("robot1") == 0 and r.changed("robot1") > 0
+    home = "/home/lab1"
+    for path in (
+        f"{home}/ros2_ws/src/rosorin_base/config/slam.yaml",
+        f"{home}/ros2_ws/src/rosorin_base/config/keepout.yaml",
+        f"{home}/ros2_ws/src/rosorin_base/launch/nav.launch.py",
+        f"{home}/setup/install_live_map.sh",
+        "/etc/systemd/system/rosorin-mapkeeper.service",
+        "/etc/systemd/system/rosorin-explore.service",
+        "/etc/mapkeeper/robot1.yaml",
+        "/opt/mapkeeper/venv/bin/mapkeeper",
+    ):
+        lab.out("robot1", f"test -s {path}")
+    assert lab.out("robot1", f"stat -c %U {home}/ros2_ws/src/rosorin_base/config/slam.yaml") == "lab1"
+    assert lab.out("robot1", f"stat -c %a {home}/setup/install_live_map.sh") == "755"
+    _units_active(lab, "robot1")
+    show = lab.out("robot1", "systemctl show rosorin-mapkeeper -p Type -p ExecStart -p MainPID --value")
+    assert show.splitlines()[0] == "notify"
+    assert "supervise" in show and "--sim" in show
+    pid = show.splitlines()[-1]
+    assert "mapkeeper supervise" in lab.out("robot1", f"tr '\\0' ' ' < /proc/{pid}/cmdline")
+    # The venv uses the distro's numpy (--system-site-packages), not a wheel.
+    numpy_at = lab.out("robot1", "/opt/mapkeeper/venv/bin/python -c 'import numpy; print(numpy.__file__)'")
+    assert numpy_at.startswith("/usr/lib/python3/dist-packages/")
+    # The lab's stand-ins for held L4T packages are still held.
+    assert lab.out("robot1", "dpkg --get-selections | grep -c hold") == "2"
+
+
+def test_second_deploy_changes_nothing(lab: LabControl) -> None:
+    r = lab.play("deploy.yml", limit="robot1")
+    assert r.rc == 0, r.out[-4000:]
+    assert r.changed("robot1") == 0, r.out[-6000:]
+
+
+def test_check_diff_reports_drift_and_changes_nothing(lab: LabControl) -> None:
+    slam = "/home/lab1/ros2_ws/src/rosorin_base/config/slam.yaml"
+    clean = lab.play("deploy.yml", limit="robot1", check=True)
+    assert clean.rc == 0 and clean.changed("robot1") == 0, clean.out[-4000:]
+
+    lab.out("robot1", f"sed -i 's/max_laser_range: 8.0/max_laser_range: 12.0/' {slam}")
+    edited = lab.sha256("robot1", slam)
+    nav_pid = lab.out("robot1", "systemctl show rosorin-nav -p MainPID --value")
+    base_pid = lab.out("robot1", "systemctl show rosorin-base -p MainPID --value")
+    drift = lab.play("deploy.yml", limit="robot1", check=True)
+    assert drift.rc == 0 and drift.changed("robot1") > 0, drift.out[-4000:]
+    assert "-    max_laser_range: 12.0" in drift.out or "-max_laser_range: 12.0" in drift.out.replace(" ", "")
+    assert lab.sha256("robot1", slam) == edited, "--check changed the file"
+    assert lab.out("robot1", "systemctl show rosorin-nav -p MainPID --value") == nav_pid
+
+    fix = lab.play("deploy.yml", limit="robot1")
+    assert fix.rc == 0, fix.out[-4000:]
+    assert "max_laser_range: 8.0" in lab.out("robot1", f"grep max_laser_range {slam}")
+    # Only the service whose files changed restarted: navigation yes, the base no.
+    assert lab.out("robot1", "systemctl show rosorin-nav -p MainPID --value") != nav_pid
+    assert lab.out("robot1", "systemctl show rosorin-base -p MainPID --value") == base_pid
+    _units_active(lab, "robot1")
+
+
+def test_install_map_once_then_never_again(lab: LabControl) -> None:
+    first = _first_map(lab.work / "first-map")
+    kept = "/home/lab1/maps/room.posegraph"
+    r = lab.play("install_map.yml", limit="robot1", extra={"mapkeeper_maps_first_map_dir": str(first)})
+    assert r.rc == 0, r.out[-4000:]
+    assert r.changed("robot1") > 0
+    graph = lab.sha256("robot1", kept)
+    assert graph == lab.sha256("robot1", f"/home/lab1/maps/{ORIGINAL}.posegraph")
+    stamp = lab.out("robot1", f"stat -L -c %Y:%i {kept}")
+
+    again = lab.play("install_map.yml", limit="robot1", extra={"mapkeeper_maps_first_map_dir": str(first)})
+    assert again.rc == 0, again.out[-4000:]
+    assert again.changed("robot1") == 0, again.out[-4000:]
+    assert "kept graph exists" in again.out
+    assert lab.sha256("robot1", kept) == graph
+    assert lab.out("robot1", f"stat -L -c %Y:%i {kept}") == stamp
+
+
+def test_fleet_of_five_with_forks_5(lab: LabControl) -> None:
+    r = lab.play("deploy.yml", "--forks", "5")
+    assert r.rc == 0, r.out[-6000:]
+    hosts = [f"robot{i + 1}" for i in range(ROBOTS)]
+    assert sorted(r.recap) == hosts
+    for host in hosts:
+        assert r.failed(host) == 0
+        _units_active(lab, host)
+    assert r.changed("robot1") == 0  # already deployed: the fleet run leaves it alone
+
+
+@pytest.fixture(scope="module")
+def backup(lab: LabControl) -> Path:
+    """robot1's store, backed up by backup_maps.yml into a dated folder on the controller."""
+    dest = lab.work / "backups"
+    r = lab.play("backup_maps.yml", limit="robot1", extra={"backup_dir": str(dest)})
+    assert r.rc == 0, r.out[-4000:]
+    (bundle,) = dest.glob("*/robot1/maps.tar")
+    return bundle
+
+
+def test_backup_lands_in_a_dated_folder_with_its_checksum(lab: LabControl, backup: Path) -> None:
+    import hashlib
+
+    sums = (backup.parent / "SHA256SUMS").read_text(encoding="utf-8").split()
+    assert sums == [hashlib.sha256(backup.read_bytes()).hexdigest(), "maps.tar"]
+    assert backup.parent.parent.name.endswith("Z") and len(backup.parent.parent.name) == 16
+    info = json.loads((backup.parent / "export.json").read_text(encoding="utf-8"))
+    assert info["robot"] == "robot1" and info["kept"]
+    assert lab.out("robot1", "ls -A /home/lab1/.cache/mapkeeper") == ""
+
+
+def test_restore_the_backup_on_another_robot(lab: LabControl, backup: Path) -> None:
+    r = lab.play(
+        "restore_map.yml",
+        limit="robot2",
+        extra={"mapkeeper_maps_restore_backup": str(backup), "mapkeeper_maps_restore_confirm": "false"},
+    )
+    assert r.rc == 0, r.out[-4000:]
+    for name in ("room.posegraph", "room.data"):
+        assert lab.sha256("robot2", f"/home/lab2/maps/{name}") == lab.sha256("robot1", f"/home/lab1/maps/{name}")
+    _units_active(lab, "robot2")
+
+
+def test_restore_refuses_unclear_inputs_before_touching_a_robot(lab: LabControl, backup: Path) -> None:
+    nav_pid = lab.out("robot2", "systemctl show rosorin-nav -p MainPID --value")
+    r = lab.play(
+        "restore_map.yml",
+        extra={"mapkeeper_maps_restore_backup": str(backup), "mapkeeper_maps_restore_confirm": "false"},
+    )
+    assert r.rc != 0 and "one robot at a time" in r.out
+    both = lab.play(
+        "restore_map.yml",
+        limit="robot2",
+        extra={
+            "mapkeeper_maps_restore_backup": str(backup),
+            "mapkeeper_maps_restore_version": "20260101_000000",
+            "mapkeeper_maps_restore_confirm": "false",
+        },
+    )
+    assert both.rc != 0 and "exactly one source" in both.out
+    assert lab.out("robot2", "systemctl show rosorin-nav -p MainPID --value") == nav_pid
+
+
+def test_failed_restore_keeps_the_kept_map_and_navigation(lab: LabControl, backup: Path) -> None:
+    bad = lab.work / "bad" / "maps.tar"
+    bad.parent.mkdir(parents=True)
+    with tarfile.open(backup) as src, tarfile.open(bad, "w") as dst:
+        flipped = False
+        for member in src.getmembers():
+            data = src.extractfile(member).read() if member.isfile() else None  # type: ignore[union-attr]
+            if data is not None and not flipped and member.name.endswith(".posegraph"):
+                data = bytes([data[0] ^ 0xFF]) + data[1:]  # same size, different bytes: a bad checksum
+                flipped = True
+            dst.addfile(member, io.BytesIO(data) if data is not None else None)
+        assert flipped, "the bundle holds no pose graph to corrupt"
+    kept = {n: lab.sha256("robot2", f"/home/lab2/maps/{n}") for n in ("room.posegraph", "room.data")}
+
+    r = lab.play(
+        "restore_map.yml",
+        limit="robot2",
+        extra={"mapkeeper_maps_restore_backup": str(bad), "mapkeeper_maps_restore_confirm": "false"},
+    )
+    assert r.rc != 0, r.out[-4000:]
+    assert "Import the bundle" in r.out and "Start navigation and the supervisor again" in r.out
+    assert {n: lab.sha256("robot2", f"/home/lab2/maps/{n}") for n in kept} == kept
+    _units_active(lab, "robot2")
