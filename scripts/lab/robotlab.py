@@ -179,6 +179,11 @@ echo "# FAKE colcon install of the mapkeeper robot lab (test scaffolding)" > ins
 """
 
 
+# The nspawn processes this process started: kept referenced until teardown reaps them (a Popen
+# collected while its child runs warns, and the child would become a zombie of ours).
+_STARTED: list[subprocess.Popen[bytes]] = []
+
+
 class LabError(RuntimeError):
     """The lab could not be built, booted or torn down; the message says which step and why."""
 
@@ -532,6 +537,7 @@ def boot(
             preexec_fn=functools.partial(_enter_cgroups, f"{PREFIX}-{name}"),  # noqa: PLW1509
         )
         log.close()
+        _STARTED.append(proc)
         procs.append((name, addr, user, proc))
     (lab_dir / "known_hosts").write_text("\n".join(known) + "\n", encoding="utf-8")
     robots: list[Robot] = []
@@ -697,6 +703,9 @@ def teardown(*, lab_dir: Path = LAB_DIR) -> dict[str, int]:
     counts["containers"] = len(nspawns)
     alive = _kill_and_wait(nspawns, signal.SIGTERM, 15.0)  # nspawn asks the container's systemd to halt
     _kill_and_wait(alive, signal.SIGKILL, 5.0)
+    while _STARTED:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            _STARTED.pop().wait(timeout=5)
     for ns in _netns_list():
         if not ns.startswith(f"{PREFIX}-"):
             continue

@@ -64,10 +64,10 @@ def test_deploy_installs_files_units_and_the_supervisor(lab: LabControl) -> None
     assert lab.out("robot1", f"stat -c %U {home}/ros2_ws/src/rosorin_base/config/slam.yaml") == "lab1"
     assert lab.out("robot1", f"stat -c %a {home}/setup/install_live_map.sh") == "755"
     _units_active(lab, "robot1")
-    show = lab.out("robot1", "systemctl show rosorin-mapkeeper -p Type -p ExecStart -p MainPID --value")
-    assert show.splitlines()[0] == "notify"
-    assert "supervise" in show and "--sim" in show
-    pid = show.splitlines()[-1]
+    assert lab.out("robot1", "systemctl show rosorin-mapkeeper -p Type --value") == "notify"
+    exec_start = lab.out("robot1", "systemctl show rosorin-mapkeeper -p ExecStart --value")
+    assert "supervise" in exec_start and "--sim" in exec_start
+    pid = lab.out("robot1", "systemctl show rosorin-mapkeeper -p MainPID --value")
     assert "mapkeeper supervise" in lab.out("robot1", f"tr '\\0' ' ' < /proc/{pid}/cmdline")
     # The venv uses the distro's numpy (--system-site-packages), not a wheel.
     numpy_at = lab.out("robot1", "/opt/mapkeeper/venv/bin/python -c 'import numpy; print(numpy.__file__)'")
