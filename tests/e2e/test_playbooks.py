@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.e2e.conftest import ROBOTS, LabControl
+from tests.helpers import run_cli
 
 SERVICES = ("rosorin-base", "rosorin-nav", "rosorin-mapkeeper")
 ORIGINAL = "room_20260928"
@@ -122,6 +123,35 @@ def test_install_map_once_then_never_again(lab: LabControl) -> None:
     assert "kept graph exists" in again.out
     assert lab.sha256("robot1", kept) == graph
     assert lab.out("robot1", f"stat -L -c %Y:%i {kept}") == stamp
+
+
+def test_keepout_installs_a_checked_mask_under_the_live_name(lab: LabControl) -> None:
+    first = lab.work / "first-map"
+    masks = lab.work / "masks"
+    masks.mkdir()
+    made = run_cli(
+        "keepout", "make", first / f"{ORIGINAL}.yaml", "--spec", lab.lab.robot("robot1").spec,
+        "-o", masks / f"{ORIGINAL}_keepout.yaml",
+    )  # fmt: skip
+    assert made.code == 0, made.err
+    r = lab.play(
+        "keepout.yml", limit="robot1", extra={"mapkeeper_maps_keepout_mask": str(masks / f"{ORIGINAL}_keepout.yaml")}
+    )
+    assert r.rc == 0, r.out[-4000:]
+    installed = lab.out("robot1", "cat /home/lab1/maps/room_live_keepout.yaml")
+    assert "image: room_live_keepout.pgm" in installed and "resolution: 0.05" in installed
+    image = lab.sha256("robot1", "/home/lab1/maps/room_live_keepout.pgm")
+
+    # A mask made for another grid (twice the cell size) fails the check and is not installed.
+    wrong = masks / "wrong" / f"{ORIGINAL}_keepout.yaml"
+    wrong.parent.mkdir()
+    wrong.write_text(installed.replace("room_live_keepout.pgm", f"{ORIGINAL}_keepout.pgm").replace("0.05", "0.1"))
+    (wrong.parent / f"{ORIGINAL}_keepout.pgm").write_bytes((masks / f"{ORIGINAL}_keepout.pgm").read_bytes())
+    bad = lab.play("keepout.yml", limit="robot1", extra={"mapkeeper_maps_keepout_mask": str(wrong)})
+    assert bad.rc != 0 and "Check the mask against the robot's current map" in bad.out
+    assert "resolution: 0.05" in lab.out("robot1", "cat /home/lab1/maps/room_live_keepout.yaml")
+    assert lab.sha256("robot1", "/home/lab1/maps/room_live_keepout.pgm") == image
+    assert lab.out("robot1", "ls -A /home/lab1/.cache/mapkeeper") == ""
 
 
 def test_fleet_of_five_with_forks_5(lab: LabControl) -> None:
