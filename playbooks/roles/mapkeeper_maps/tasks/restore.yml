@@ -48,17 +48,25 @@
     quiet: true
   when: mapkeeper_maps_restore_confirm | bool
 
-- name: Restore with navigation stopped, and start it again whatever happens
+- name: Bring the bundle onto the robot (navigation still runs)
+  when: mapkeeper_maps_restore_backup | length > 0
+  become: true
+  become_user: "{{ mapkeeper_robot.user }}"
   block:
+    - name: Create the robot's staging folder
+      ansible.builtin.file:
+        path: "{{ mapkeeper_robot.home }}/.cache/mapkeeper"
+        state: directory
+        mode: "0700"
+
     - name: Copy the bundle onto the robot
       ansible.builtin.copy:
         src: "{{ mapkeeper_maps_restore_backup }}"
         dest: "{{ mapkeeper_robot.home }}/.cache/mapkeeper/restore.tar"
-        owner: "{{ mapkeeper_robot.user }}"
-        group: "{{ mapkeeper_robot.user }}"
         mode: "0600"
-      become: true
-      when: mapkeeper_maps_restore_backup | length > 0
+
+- name: Restore with navigation stopped, and start it again whatever happens
+  block:
 
     - name: Stop the supervisor and navigation (nothing may write the kept map meanwhile)
       ansible.builtin.systemd_service:
