@@ -15,11 +15,9 @@ Every rule's message says why, most of them from FIELD_NOTES.md:
 
 from __future__ import annotations
 
-import difflib
 import math
-from dataclasses import dataclass, field
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from mapkeeper.schema import slam_2_6_10
 
@@ -30,12 +28,15 @@ __all__ = [
     "BOUNDS",
     "CHOICES",
     "DERIVED",
+    "MAX_RANGE_SLACK_M",
+    "MAX_RANGE_SLACK_RATIO",
     "Change",
     "Finding",
     "Param",
     "ResolvedSlam",
     "SlamLine",
     "VersionTable",
+    "check_declared",
     "check_value",
     "resolve_slam",
     "table",
@@ -111,12 +112,12 @@ DERIVED: dict[str, str] = {
 
 _LAUNCH_ONLY = ("map_file_name", "map_start_pose", "map_start_at_dock")
 
-_MAX_RANGE_SLACK_M = 1.0
-_MAX_RANGE_SLACK_RATIO = 1.25
+MAX_RANGE_SLACK_M = 1.0
+"""max_laser_range may sit this far above lidar.range_max (and no more than MAX_RANGE_SLACK_RATIO times it)."""
+MAX_RANGE_SLACK_RATIO = 1.25
 
 
-@dataclass(frozen=True)
-class Param:
+class Param(NamedTuple):
     """One declared parameter of a slam_toolbox release."""
 
     name: str
@@ -126,8 +127,7 @@ class Param:
     notes: str
 
 
-@dataclass(frozen=True)
-class VersionTable:
+class VersionTable(NamedTuple):
     """The declared parameters and the stock online-async file of one release."""
 
     version: str
@@ -151,8 +151,7 @@ def table(version: str) -> VersionTable:
     return _CACHE[version]
 
 
-@dataclass(frozen=True)
-class Finding:
+class Finding(NamedTuple):
     """A problem with the slam section: an error unless ``warning``."""
 
     field: str
@@ -160,8 +159,7 @@ class Finding:
     warning: bool = False
 
 
-@dataclass(frozen=True)
-class SlamLine:
+class SlamLine(NamedTuple):
     """One line of the body of the generated slam.yaml."""
 
     kind: Literal["blank", "comment", "param"]
@@ -171,8 +169,7 @@ class SlamLine:
     comment: str = ""
 
 
-@dataclass(frozen=True)
-class Change:
+class Change(NamedTuple):
     """A parameter whose value differs from the stock file (or that the stock file lacks)."""
 
     name: str
@@ -181,8 +178,7 @@ class Change:
     reason: str
 
 
-@dataclass(frozen=True)
-class ResolvedSlam:
+class ResolvedSlam(NamedTuple):
     """The slam section with every value final and typed as slam_toolbox declares it."""
 
     version: str
@@ -190,7 +186,7 @@ class ResolvedSlam:
     parameters: dict[str, Any]
     kept_map_parameters: dict[str, Any]
     changes: tuple[Change, ...]
-    findings: tuple[Finding, ...] = field(default=())
+    findings: tuple[Finding, ...] = ()
 
     @property
     def errors(self) -> list[Finding]:
@@ -262,12 +258,15 @@ def check_value(param: Param, value: Any) -> tuple[Any, str | None]:
 
 
 def _unknown(name: str, tbl: VersionTable) -> str:
+    import difflib
+
     close = difflib.get_close_matches(name, list(tbl.params), n=1, cutoff=0.6)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return f"slam_toolbox {tbl.version} has no parameter {name!r}{hint}"
 
 
-def _check_declared(name: str, tbl: VersionTable) -> str | None:
+def check_declared(name: str, tbl: VersionTable) -> str | None:
+    """Why ``name`` may not be set in this release (unknown, a state mirror, lifelong-only), or None."""
     p = tbl.params.get(name)
     if p is None:
         return _unknown(name, tbl)
@@ -303,7 +302,7 @@ def _check_derived(name: str, value: Any, spec: RobotSpec) -> str | None:
             return f"{value} is not below lidar.range_max {lidar.range_max}: nothing would be left to map"
         return None
     if name == "max_laser_range":
-        limit = min(lidar.range_max + _MAX_RANGE_SLACK_M, lidar.range_max * _MAX_RANGE_SLACK_RATIO)
+        limit = min(lidar.range_max + MAX_RANGE_SLACK_M, lidar.range_max * MAX_RANGE_SLACK_RATIO)
         if value < lidar.range_max:
             return (
                 f"{value} is below lidar.range_max {lidar.range_max}: readings the lidar really delivers would "
@@ -322,6 +321,48 @@ def _check_derived(name: str, value: Any, spec: RobotSpec) -> str | None:
             f"does not know; change {source} instead (or give only a reason)"
         )
     return None
+
+
+# Read by the ROS-level scan filter (shouldProcessScan), which map_and_localization skips (parameters.csv).
+_SKIPPED_BY_MAP_AND_LOCALIZATION = ("throttle_scans", "minimum_time_interval")
+
+
+def _node_findings(spec: RobotSpec, final: dict[str, Any], stock: dict[str, Any]) -> list[Finding]:
+    """Warnings about what the chosen nodes and start order really do with the settings (FIELD_NOTES.md)."""
+    out: list[Finding] = []
+    slam = spec.slam
+    if slam.start_order == "seed":
+        out.append(
+            Finding(
+                "slam.start_order",
+                "seed: the node loads the kept graph at launch at the remembered start pose, and the first scan "
+                "after loading becomes a permanent node near that pose before any supervisor call (search "
+                "window +-0.25 m, +-20 deg); a wrong start pose spoils the graph (doubled walls). 'safe' starts "
+                "without the graph and deserializes it after set_localization_mode(true)",
+                warning=True,
+            )
+        )
+    if slam.kept_map_node == "localization_slam_toolbox_node":
+        out.append(
+            Finding(
+                "slam.kept_map_node",
+                "localization_slam_toolbox_node has no set_localization_mode: it never maps, so the kept graph "
+                "never grows and the supervisor cannot switch it; map_and_localization_slam_toolbox_node can",
+                warning=True,
+            )
+        )
+    if slam.kept_map_node == "map_and_localization_slam_toolbox_node":
+        for name in _SKIPPED_BY_MAP_AND_LOCALIZATION:
+            if name in slam.overrides and name in final and final[name] != stock.get(name):
+                out.append(
+                    Finding(
+                        f"slam.overrides.{name}",
+                        f"map_and_localization_slam_toolbox_node skips the scan filter that reads {name}: it "
+                        "changes only the mapping node (slam.launch.py, exploration)",
+                        warning=True,
+                    )
+                )
+    return out
 
 
 def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
@@ -346,7 +387,7 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
     overrides: dict[str, SlamOverride] = spec.slam.overrides
     for name, ov in overrides.items():
         where = f"slam.overrides.{name}"
-        problem = _check_declared(name, tbl)
+        problem = check_declared(name, tbl)
         if problem is not None:
             findings.append(Finding(where, problem))
             continue
@@ -400,7 +441,7 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
     kept: dict[str, Any] = {}
     for name, ov in spec.slam.kept_map_parameters.items():
         where = f"slam.kept_map_parameters.{name}"
-        problem = _check_declared(name, tbl)
+        problem = check_declared(name, tbl)
         if problem is not None:
             findings.append(Finding(where, problem))
             continue
@@ -453,6 +494,8 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
                 )
                 continue
         kept[name] = value
+
+    findings.extend(_node_findings(spec, final, stock))
 
     if final.get("enable_interactive_mode", stock.get("enable_interactive_mode")) is True:
         findings.append(

@@ -6,6 +6,7 @@ See :mod:`mapkeeper.store` for the on-disk design and why it is crash safe.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import re
@@ -13,6 +14,7 @@ import secrets
 import shutil
 import subprocess
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -21,7 +23,16 @@ from typing import TYPE_CHECKING, Literal
 from mapkeeper.errors import MapkeeperError, StoreError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.schema.models import GrowthGuard
-from mapkeeper.store._fs import StoreLock, free_bytes, hash_file, os_error_message, replace_symlink, utc_now
+from mapkeeper.store._fs import (
+    Digests,
+    StoreLock,
+    free_bytes,
+    hash_and_fsync,
+    hash_file,
+    os_error_message,
+    replace_symlink,
+    utc_now,
+)
 from mapkeeper.store.version import MANIFEST, FileEntry, Problem, Version, read_manifest, verify_files
 
 if TYPE_CHECKING:
@@ -123,6 +134,9 @@ class MapStore:
         self.quarantine_dir = self.history_dir / QUARANTINE
         self._lock = StoreLock(self.meta / "lock")
         self._txn: SaveTransaction | None = None
+        self._tidy: list[Future[None]] = []
+        self._workers: ThreadPoolExecutor | None = None
+        self._manifests: dict[str, tuple[tuple[int, int, int], Version]] = {}
         self.warnings: list[str] = []
         """Non-fatal problems of the last operations (tidying after a commit point), for the caller to log."""
 
@@ -182,12 +196,37 @@ class MapStore:
     @contextlib.contextmanager
     def _writing(self, owner: str) -> Iterator[None]:
         with self.lock(owner):
+            self.tidy_wait()
             self.meta.mkdir(exist_ok=True)
             for d in (self.objects, self.staging, self.history_dir, self.quarantine_dir):
                 d.mkdir(parents=True, exist_ok=True)
             if self._txn is None:
                 self._recover()
-            yield
+            try:
+                yield
+            finally:
+                self._fix_owner()
+
+    def _fix_owner(self) -> None:
+        """Run as root (a playbook, `sudo mapkeeper maps restore`), hand what was made to the folder's owner.
+
+        Otherwise the supervisor, running as the robot's user, could not rotate or tidy root-owned
+        versions later.
+        """
+        if os.geteuid() != 0:
+            return
+        st = self.root.stat()
+        if st.st_uid == 0:
+            return
+        paths: list[Path] = [self.root / n for n in (*self.graph_names, *self.live_names)]
+        for top in (self.meta, self.history_dir):
+            paths.append(top)
+            for dirpath, dirnames, filenames in os.walk(top):
+                paths.extend(Path(dirpath) / n for n in (*dirnames, *filenames))
+        for p in paths:
+            with contextlib.suppress(FileNotFoundError):
+                if p.lstat().st_uid != st.st_uid:
+                    os.lchown(p, st.st_uid, st.st_gid)
 
     # -------------------------------------------------------------- reading
     def _current_stamp(self) -> str | None:
@@ -202,10 +241,7 @@ class MapStore:
         stamp = self._current_stamp()
         if stamp is None:
             return None
-        try:
-            return read_manifest(self.history_dir / stamp, kept=True)
-        except StoreError:
-            return None
+        return next((v for v in self.versions() if v.stamp == stamp), None)
 
     def versions(self) -> list[Version]:
         """Every complete version in history (the kept one included, marked ``kept``), newest first."""
@@ -214,10 +250,21 @@ class MapStore:
         if not self.history_dir.is_dir():
             return found
         for d in self.history_dir.iterdir():
-            if d.name.startswith(".") or d.name == QUARANTINE or not d.is_dir():
+            if d.name.startswith(".") or d.name == QUARANTINE:
                 continue
-            with contextlib.suppress(StoreError):
-                found.append(read_manifest(d, kept=d.name == kept))
+            try:
+                st = (d / MANIFEST).stat()
+                ino = (st.st_ino, st.st_mtime_ns, st.st_size)
+            except OSError:
+                continue  # not a folder, or no manifest: not a complete version
+            cached = self._manifests.get(d.name)
+            if cached is None or cached[0] != ino:  # manifests are immutable: one read per version
+                with contextlib.suppress(StoreError):
+                    cached = (ino, read_manifest(d))
+                    self._manifests[d.name] = cached
+            if cached is not None and cached[0] == ino:
+                v = cached[1]
+                found.append(dataclasses.replace(v, kept=True) if d.name == kept else v)
         return sorted(found, key=lambda v: (v.seq, v.stamp), reverse=True)
 
     def version(self, stamp: str) -> Version:
@@ -241,6 +288,7 @@ class MapStore:
         """Check every version against its manifest and the kept paths against the kept version."""
         from mapkeeper.store._fs import HashCache
 
+        self.tidy_wait()
         cache = HashCache()
         problems: list[Problem] = []
         if not self.history_dir.is_dir():
@@ -307,7 +355,12 @@ class MapStore:
         if ident is None:
             raise StoreError("no kept map yet, so no identity to stamp: install the first map first", path=path)
         doc = {"map_identity": ident, "file": path.name, "stamped": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ")}
-        atomic_write_text(self.identity_file(path), json.dumps(doc, indent=2) + "\n")
+        sidecar = self.identity_file(path)
+        atomic_write_text(sidecar, json.dumps(doc, indent=2) + "\n")
+        with contextlib.suppress(OSError):
+            owner = path.stat()
+            if os.geteuid() == 0 and sidecar.stat().st_uid != owner.st_uid:
+                os.chown(sidecar, owner.st_uid, owner.st_gid)
         return ident
 
     def check_identity(self, path: Path) -> str:
@@ -379,8 +432,7 @@ class MapStore:
         try:
             with self._writing("mapkeeper save"):
                 folder = self.staging / f"{utc_now().strftime('%Y%m%d_%H%M%S')}_{secrets.token_hex(4)}"
-                folder.mkdir()
-                fsync_dir(self.staging)
+                folder.mkdir()  # no fsync: a staging folder lost to a power cut is just a lost save
                 txn = SaveTransaction(self, why, folder, owns_lock=owns, identity=identity, note=note)
         except BaseException:
             if owns:
@@ -410,6 +462,7 @@ class MapStore:
         turned_rad: float = 0.0,
         restored_from: str | None = None,
         note: str = "",
+        prehashed: Digests | None = None,
     ) -> tuple[Version, list[str]]:
         """Store ``files`` as a new immutable version and make it the kept one (the one commit point)."""
         previous = self.kept_version()
@@ -418,19 +471,29 @@ class MapStore:
         tmp.mkdir()
         try:
             entries: dict[str, FileEntry] = {}
+            fresh = [n for n, (_, known) in files.items() if known is None]
+            pre = prehashed.result() if prehashed else {}
+            rest = [files[n][0] for n in fresh if files[n][0] not in pre]
+            by_path = {**pre, **dict(zip(rest, hash_and_fsync(rest), strict=True))}
+            digests = {n: by_path[files[n][0]] for n in fresh}
             for name, (src, known) in files.items():
                 if known is None:
-                    digest, size = hash_file(src, fsync=True)
+                    digest, size = digests[name]
                     obj = self.objects / digest
                     if not obj.exists():
                         src.chmod(0o444)  # nothing may write a stored version in place (serialize_map would)
                         os.link(src, obj)
                     entries[name] = FileEntry(digest, size)
-                    os.link(obj, tmp / name)
+                    try:
+                        os.link(obj, tmp / name)
+                    except FileNotFoundError:  # an orphan object was collected just now: keep our own copy
+                        src.chmod(0o444)
+                        os.link(src, tmp / name)
                 else:
                     entries[name] = known
                     os.link(src, tmp / name)
-            fsync_dir(self.objects)
+            # objects/ itself is not fsynced: the version folder's own links keep the data; a lost object
+            # name only costs one missed dedupe.
             graph = entries.get(self.graph_names[0])
             ident = identity or (previous.identity if previous else None)
             if ident is None:
@@ -467,11 +530,14 @@ class MapStore:
             self.warnings.append(
                 f"kept {stamp}, but tidying up failed (the next save retries): {os_error_message(exc)}"
             )
+        with contextlib.suppress(OSError):
+            self._fix_owner()
         return version, removed
 
     def _sync_links(self, version: Version) -> list[str]:
         """Make the kept/live names links into ``current`` for the files ``version`` has; drop the others."""
         removed: list[str] = []
+        changed = False
         for name in (*self.graph_names, *self.live_names):
             link = self.root / name
             if name in version.files:
@@ -486,7 +552,9 @@ class MapStore:
                     self._keep_aside(link, version.stamp)
                 link.unlink()
                 removed.append(name)
-        fsync_dir(self.root)
+                changed = True
+        if changed:
+            fsync_dir(self.root)
         return removed
 
     def _keep_aside(self, path: Path, stamp: str) -> None:
@@ -499,22 +567,65 @@ class MapStore:
         os.link(path, target)
 
     def _rotate(self) -> None:
-        """Keep the kept version plus the newest ``history`` others; same for quarantine; drop orphan objects."""
-        versions = self.versions()
-        others = [v for v in versions if not v.kept]
-        for v in others[self.history :]:
-            self._delete_dir(v.path)
-        if self.quarantine_dir.is_dir():
-            q = sorted((d for d in self.quarantine_dir.iterdir() if d.is_dir()), key=lambda d: d.name)
-            for d in q[: max(0, len(q) - self.history)]:
-                self._delete_dir(d)
-        self._gc_objects()
+        """Keep the kept version plus the newest ``history`` others; same for quarantine; drop orphan objects.
 
-    def _delete_dir(self, d: Path) -> None:
+        The doomed folders are renamed to ``.del-*`` here (instant and atomic); freeing their blocks
+        (a 13.5 MB unlink costs milliseconds) runs on a worker thread, off the save's critical
+        path; it may outlive the lock (the process waits for it at exit). That is safe: only
+        ``.del-*`` folders and objects at link count 1 (referenced by no version) are removed,
+        and a writer whose dedupe link to such an object fails keeps its own copy instead.
+        """
+        doomed: list[Path] = []
+        others = [v for v in self.versions() if not v.kept]
+        for v in others[self.history :]:
+            doomed.append(self._doom(v.path))
+        if self.quarantine_dir.is_dir():
+            q = sorted((d for d in self.quarantine_dir.iterdir() if d.is_dir()), key=lambda d: d.stat().st_mtime_ns)
+            for d in q[: max(0, len(q) - self.history)]:
+                doomed.append(self._doom(d))
+        self._tidy.append(self.pool.submit(self._free, doomed))
+
+    def tidy_wait(self) -> None:
+        """Wait until the background freeing of rotated-out versions is done (tests, benchmarks, exit)."""
+        while self._tidy:
+            self._tidy.pop().result()
+
+    @property
+    def pool(self) -> ThreadPoolExecutor:
+        """Two worker threads for flushing and tidying, made on first use and reused by every save."""
+        if self._workers is None:
+            self._workers = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mapkeeper-store")
+        return self._workers
+
+    def close(self) -> None:
+        """Finish background tidying and stop the worker threads (before a fork, at exit)."""
+        self.tidy_wait()
+        if self._workers is not None:
+            self._workers.shutdown(wait=True)
+            self._workers = None
+
+    def _discard(self, folder: Path) -> None:
+        """Delete a used staging folder in the background (after the commit point, nothing needs it)."""
+        gone = folder.with_name(f".done-{folder.name}")
+        try:
+            folder.rename(gone)
+        except OSError:
+            shutil.rmtree(folder, ignore_errors=True)
+            return
+        self._tidy.append(self.pool.submit(self._free, [gone]))
+
+    def _free(self, doomed: list[Path]) -> None:
+        for d in doomed:
+            shutil.rmtree(d, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            self._gc_objects()
+
+    @staticmethod
+    def _doom(d: Path) -> Path:
         # Rename first, so a crash mid-delete never leaves a half version that verify would call missing.
         gone = d.parent / f".del-{d.name}-{secrets.token_hex(3)}"
         d.rename(gone)
-        shutil.rmtree(gone, ignore_errors=True)
+        return gone
 
     def _gc_objects(self) -> None:
         if not self.objects.is_dir():
@@ -721,11 +832,17 @@ class SaveTransaction:
         try:
             if driven_m < 0 or turned_rad < 0:
                 raise StoreError(f"driven_m {driven_m} and turned_rad {turned_rad} must not be negative")
+            # Hash + flush what was staged in the background while the image is checked.
+            staged = [self.folder / n for n in (*store.graph_names, *store.live_names)]
+            staged = [p for p in staged if p.is_file() and not p.is_symlink()]
+            prehashed = Digests(staged, store.pool) if staged else None
             try:
                 try:
                     files = self._verified()
                     self._guard(files, driven_m, turned_rad)
                 except _Refusal as r:
+                    if prehashed:
+                        prehashed.wait()
                     where = store._quarantine_dir(self.folder, r.reason, r.detail)
                     raise GuardRefused(
                         f"save refused ({r.reason}): {r.detail}; the kept map is untouched, the staged files are "
@@ -740,13 +857,16 @@ class SaveTransaction:
                     driven_m=driven_m,
                     turned_rad=turned_rad,
                     note=self._note,
+                    prehashed=prehashed,
                 )
             except OSError as exc:
+                if prehashed:
+                    prehashed.wait()
                 shutil.rmtree(self.folder, ignore_errors=True)
                 raise StoreError(
                     f"save failed, the kept map is untouched: {os_error_message(exc)}", path=store.root
                 ) from exc
-            shutil.rmtree(self.folder, ignore_errors=True)
+            store._discard(self.folder)
             return version
         finally:
             self._close()
@@ -787,6 +907,8 @@ class SaveTransaction:
                 "may have been cut short by a full disk",
             )
         yaml_path = self.image_base.with_suffix(".yaml")
+        if not yaml_path.is_file() and self.why == "first map":
+            return files  # a first map kept as its pose graph only (install_live_map.sh copied just that)
         if not yaml_path.is_file():
             raise _Refusal("no image", f"save_map wrote no {yaml_path.name} (no /map received yet?)")
         try:
@@ -845,7 +967,7 @@ def _normalize_image_key(yaml_path: Path, folder: Path) -> Path:
 
     text = yaml_path.read_text(encoding="utf-8")
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
         raise MapFileError(f"not valid YAML: {exc}", path=yaml_path) from None
     image = doc.get("image") if isinstance(doc, dict) else None

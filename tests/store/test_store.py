@@ -55,6 +55,24 @@ def test_install_first_refuses_existing_plain_files(tmp_path: Path) -> None:
     assert (tmp_path / "room.posegraph").read_bytes() == b"grown graph"
 
 
+def test_install_first_graph_only_and_spec_settings(tmp_path: Path) -> None:
+    from mapkeeper.schema import load_spec
+    from tests.store.storekit import write_spec
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    write_first_map(maps)
+    for ext in ("yaml", "pgm"):
+        (maps / f"{ORIGINAL}.{ext}").unlink()
+    loaded = load_spec(write_spec(tmp_path / "robot.yaml", maps))
+    s = MapStore.from_spec(loaded)
+    assert s.guard == loaded.spec.keeping.growth_guard and s.navigation_unit == "rosorin-nav"
+    assert s.live_formats == ("pgm", "png") and s.spec_hash == loaded.sha256 and s.history == 10
+    assert s.install_first(ORIGINAL)
+    v = s.kept_version()
+    assert v is not None and sorted(v.files) == ["room.data", "room.posegraph"] and v.spec_hash == loaded.sha256
+
+
 def test_install_first_missing_files(tmp_path: Path) -> None:
     with pytest.raises(StoreError, match=r"no first map: room_20260928.posegraph is missing"):
         make_store(tmp_path).install_first(ORIGINAL)
@@ -74,6 +92,7 @@ def test_save_makes_links_manifest_and_keeps_identity(store: MapStore) -> None:
     assert doc["files"]["room.posegraph"] == {"sha256": sha256(store.root / "room.posegraph"), "size": 42_000}
     assert doc["driven_m"] == 2.0 and doc["previous"] == first.stamp
     assert "image: room_live.pgm" in (store.root / "room_live.yaml").read_text()
+    store.tidy_wait()  # the used staging folder is deleted in the background
     assert not any(store.staging.iterdir())
     # stored files are read-only: a serialize_map into the kept base name cannot rewrite history in place
     assert (store.root / "room.posegraph").stat().st_mode & 0o222 == 0
@@ -94,6 +113,7 @@ def test_png_live_format_is_written_beside_pgm(tmp_path: Path) -> None:
 def test_unchanged_saves_share_storage(store: MapStore) -> None:
     for _ in range(10):
         save(store, graph=40_000 + 1, seed=11)
+    store.tidy_wait()
     objects = list(store.objects.iterdir())
     # first map graph + data, the repeated save's graph + data, the image files of each (identical): 6 objects
     assert len({o.stat().st_ino for o in objects}) == len(objects) == 6
@@ -106,6 +126,7 @@ def test_history_keeps_newest_n(tmp_path: Path) -> None:
     s = make_store(tmp_path, history=3)
     s.install_first(ORIGINAL)
     made = [save(s, graph=40_000 + i, seed=i).stamp for i in range(6)]
+    s.tidy_wait()
     assert [v.stamp for v in s.versions()] == made[::-1][:4]  # kept + 3 older
     assert len(list(s.objects.iterdir())) == 4 * 2 + 2  # 4 graph pairs, one shared image pair
     assert s.verify() == []
@@ -286,3 +307,57 @@ def test_legacy_kept_files_are_adopted(tmp_path: Path) -> None:
     assert "room_live.png" in adopted.files and v.identity == adopted.identity
     assert not os.path.lexists(tmp_path / "room_live.png")  # the new save has a PGM image only
     assert s.verify() == []
+
+
+def test_root_hands_what_it_made_to_the_folder_owner(tmp_path: Path) -> None:
+    from tests.helpers import need_root
+
+    need_root()
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    write_first_map(maps)
+    os.chown(maps, 65534, 65534)  # the robot's user owns the maps folder; a playbook runs as root
+    s = make_store(maps)
+    s.install_first(ORIGINAL)
+    save(s, graph=40_300, seed=4)
+    s.tidy_wait()
+    made = [p for top in (s.meta, s.history_dir) for p in top.rglob("*")] + [maps / "room.posegraph"]
+    assert made and all(p.lstat().st_uid == 65534 for p in made), [p for p in made if p.lstat().st_uid != 65534]
+
+
+def test_import_replace_keeps_the_bundle_map_and_loses_nothing(tmp_path: Path) -> None:
+    from mapkeeper.store import export_store, import_bundle
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    write_first_map(a)
+    sa = make_store(a)
+    sa.install_first(ORIGINAL)
+    save(sa, graph=41_000, seed=1)
+    bundle = export_store(sa, tmp_path / "a.tar").path
+    write_first_map(b, graph=50_000)  # another robot's map: a different identity
+    sb = make_store(b)
+    sb.install_first(ORIGINAL)
+    old = sb.kept_version()
+    assert old is not None
+    first_a = sa.versions()[-1]
+    old.path.rename(old.path.with_name(first_a.stamp))  # the same stamp on both robots, other content
+    sb.current.unlink()
+    sb.current.symlink_to(f"../history/{first_a.stamp}")
+    (old.path.with_name(first_a.stamp) / "manifest.json").chmod(0o644)
+    doc = json.loads((old.path.with_name(first_a.stamp) / "manifest.json").read_text())
+    doc["stamp"] = first_a.stamp
+    (old.path.with_name(first_a.stamp) / "manifest.json").write_text(json.dumps(doc))
+    old = sb.kept_version()
+    assert old is not None and old.identity != sa.identity()
+    with pytest.raises(StoreError, match="navigation runs"):
+        import_bundle(sb, bundle, replace=True, navigation_active=lambda: True)
+    r = import_bundle(sb, bundle, replace=True, navigation_active=lambda: False)
+    assert r.kept.why == "import" and r.kept.identity == sa.identity() and len(r.added) == 2
+    assert f"{first_a.stamp}_i1" in r.added
+    assert sha256(b / "room.posegraph") == sha256(a / "room.posegraph")
+    assert old.stamp in {v.stamp for v in sb.versions()}  # the replaced map stays in history
+    assert sb.verify() == []
+    # the differing original was kept aside, not lost
+    assert (sb.meta / "replaced").is_dir() and any((sb.meta / "replaced").rglob(f"{ORIGINAL}.posegraph"))
