@@ -14,6 +14,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from mapkeeper.errors import MapkeeperError
+
 __all__ = ["atomic_write_bytes", "atomic_write_text", "fsync_dir", "replace_atomically"]
 
 
@@ -28,6 +30,9 @@ def fsync_dir(path: Path) -> None:
 
 @contextlib.contextmanager
 def _temp_sibling(target: Path) -> Iterator[tuple[int, Path]]:
+    if not target.parent.is_dir():
+        # an output path given on the command line into a folder that is not there is bad input
+        raise MapkeeperError(f"cannot write {target.name}: the folder does not exist", path=target.parent)
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     tmp = Path(name)
     try:

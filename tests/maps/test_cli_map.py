@@ -87,3 +87,15 @@ def test_importing_the_package_and_cli_loads_no_numpy() -> None:
     code = "import sys, mapkeeper.cli, mapkeeper.maps; sys.exit(1 if 'numpy' in sys.modules else 0)"
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, check=False)
     assert proc.returncode == 0
+
+
+def test_output_into_a_missing_folder_is_bad_input(tmp_path: Path) -> None:
+    """An -o path into a folder that does not exist: exit 2 naming the folder, no traceback."""
+    missing = tmp_path / "nodir"
+    r = run_cli(
+        "keepout", "make", REPO / "maps" / "example_room.yaml", "--from", "-0.17", "0.07", "-o", missing / "x.yaml"
+    )
+    assert r.code == 2
+    assert f"{missing}: cannot write x.pgm: the folder does not exist" in r.err
+    assert "Traceback" not in r.err
+    assert not missing.exists()
