@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from mapkeeper.components.backend import Pose
 from mapkeeper.components.mapper import FirstMap, preflight, run_session
@@ -25,6 +26,10 @@ from mapkeeper.components.supervisor import Boot, Policy, Supervisor
 from mapkeeper.errors import CheckFailed, StoreError
 from mapkeeper.schema.loader import LoadedSpec
 from mapkeeper.store import MapStore
+
+if TYPE_CHECKING:
+    from mapkeeper.components.sim import SimRobot, SimSlamToolbox
+    from mapkeeper.components.simdrive import SimDrive
 
 __all__ = ["SimOptions", "first_map", "supervise"]
 
@@ -39,6 +44,20 @@ class SimOptions:
     control: Path | None = None
     scenario: Path | None = None
     world: Path | None = None
+
+    def drive(self, robot: SimRobot, node: SimSlamToolbox) -> SimDrive:
+        """The simulated robot's life for ``node``, started now, with these options."""
+        from mapkeeper.components.simdrive import SimDrive, parse_scenario
+
+        return SimDrive(
+            robot,
+            node,
+            start_t=time.time(),
+            speed=self.speed,
+            control=self.control,
+            scenario=parse_scenario(self.scenario) if self.scenario else None,
+            world_file=self.world,
+        )
 
 
 def _store(loaded: LoadedSpec) -> MapStore:
@@ -81,7 +100,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     core = Supervisor(Policy.from_spec(spec))
     if use_sim:
         from mapkeeper.components.sim import SimParams, SimSlamToolbox
-        from mapkeeper.components.simdrive import SimDrive, load_world, parse_scenario
+        from mapkeeper.components.simdrive import load_world
 
         robot = load_world(sim_options.world, pose)
         seed = spec.slam.start_order == "seed" and Path(kept + ".posegraph").exists()
@@ -92,15 +111,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
             map_file_name=kept if seed else None,
             map_start_pose=pose if seed else None,
         )
-        drive = SimDrive(
-            robot,
-            node,
-            start_t=time.time(),
-            speed=sim_options.speed,
-            control=sim_options.control,
-            scenario=parse_scenario(sim_options.scenario) if sim_options.scenario else None,
-            world_file=sim_options.world,
-        )
+        drive = sim_options.drive(robot, node)
         runner = Runner(
             core=core,
             backend=node,
@@ -150,7 +161,7 @@ def first_map(
     use_sim = sim or spec.services.supervisor_backend == "sim"
     if use_sim:
         from mapkeeper.components.sim import SimParams, SimSlamToolbox
-        from mapkeeper.components.simdrive import SimDrive, load_world, parse_scenario
+        from mapkeeper.components.simdrive import load_world
 
         robot = load_world(sim_options.world, Pose(0.0, 0.0, 0.0))
         problems = preflight(
@@ -159,15 +170,7 @@ def first_map(
         if problems:
             raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))
         node = SimSlamToolbox(robot, SimParams.from_spec(spec), node="async")
-        drive = SimDrive(
-            robot,
-            node,
-            start_t=time.time(),
-            speed=sim_options.speed,
-            control=sim_options.control,
-            scenario=parse_scenario(sim_options.scenario) if sim_options.scenario else None,
-            world_file=sim_options.world,
-        )
+        drive = sim_options.drive(robot, node)
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
         try:
