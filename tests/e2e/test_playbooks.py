@@ -140,6 +140,9 @@ def test_keepout_installs_a_checked_mask_under_the_live_name(lab: LabControl) ->
     assert r.rc == 0, r.out[-4000:]
     installed = lab.out("robot1", "cat /home/lab1/maps/room_live_keepout.yaml")
     assert "image: room_live_keepout.pgm" in installed and "resolution: 0.05" in installed
+    # stamped with the kept map's identity, so the supervisor and `maps stamp --check` accept it
+    ident = lab.out("robot1", "cat /home/lab1/maps/room_live_keepout.yaml.mapid")
+    assert '"map_identity": "' in ident
     image = lab.sha256("robot1", "/home/lab1/maps/room_live_keepout.pgm")
 
     # A mask made for another grid (twice the cell size) fails the check and is not installed.

@@ -72,6 +72,20 @@
         - "{{ mapkeeper_maps_keepout_name }}.yaml"
       become: true
       become_user: "{{ mapkeeper_robot.user }}"
+
+    - name: Stamp the mask as made for the kept map's identity
+      ansible.builtin.command:
+        argv:
+          - "{{ mapkeeper_cli }}"
+          - maps
+          - stamp
+          - --spec
+          - "{{ mapkeeper_spec_on_robot }}"
+          - "{{ mapkeeper_maps.directory }}/{{ mapkeeper_maps_keepout_name }}.yaml"
+      become: true
+      become_user: "{{ mapkeeper_robot.user }}"
+      register: mapkeeper_maps_keepout_stamp
+      changed_when: mapkeeper_maps_keepout_stamp.rc == 0
   always:
     - name: Remove the staging folder
       ansible.builtin.file:
