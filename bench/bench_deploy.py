@@ -14,6 +14,7 @@ Prints the figures and ratios; exit 1 when a ratio misses its target.
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -48,6 +49,7 @@ def _deploy(lab: robotlab.Lab, limit: str) -> float:
 
 def main() -> int:
     """Boot, measure, print, tear down."""
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()
     with robotlab.running(7) as lab:
         print(f"lab: 7 robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
         warm = _deploy(lab, "robot1")

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import fcntl
 import functools
 import hashlib
 import json
@@ -70,6 +71,7 @@ HUB_ADDR = f"{SUBNET}.1"
 SUITE = "bookworm"
 CACHE_DIR = Path(os.environ.get("MAPKEEPER_LAB_CACHE", "/var/cache/mapkeeper-lab"))
 LAB_DIR = Path(os.environ.get("MAPKEEPER_LAB_DIR", "/dev/shm/mapkeeper-lab"))
+LOCK_PATH = Path(os.environ.get("MAPKEEPER_LAB_LOCK", "/run/mapkeeper-lab.lock"))
 PROPAGATE = Path("/run/systemd/nspawn/propagate")
 REPO = Path(__file__).resolve().parents[2]
 
@@ -749,11 +751,33 @@ def leftovers() -> list[str]:
 
 @contextlib.contextmanager
 def running(count: int, **kw: Any) -> Iterator[Lab]:
-    """A booted lab for the duration of a ``with`` block; always torn down."""
+    """A booted lab for the duration of a ``with`` block, held exclusively; always torn down."""
+    with exclusive():
+        try:
+            yield boot(count, **kw)
+        finally:
+            teardown(lab_dir=kw.get("lab_dir", LAB_DIR))
+
+
+@contextlib.contextmanager
+def exclusive(lock_path: Path | None = None) -> Iterator[None]:
+    """Hold the lab for this process: boot() tears down whatever lab it finds (crash recovery), so a
+    second run started beside a live one (a benchmark during the e2e tests) would destroy that one's
+    robots. A second holder is refused with the first one's pid instead."""
+    path = lock_path or LOCK_PATH
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        yield boot(count, **kw)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+            raise LabError(f"the robot lab is in use by {holder} ({path}); wait for it to finish") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}: {' '.join(sys.argv)[:150]}\n".encode(), 0)
+        yield
     finally:
-        teardown(lab_dir=kw.get("lab_dir", LAB_DIR))
+        os.close(fd)
 
 
 # ------------------------------------------------------------------------------------------- CLI
@@ -786,7 +810,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             shutil.rmtree(dest)
             print(f"root tree {'built and ' if built else ''}restored in {took:.1f} s ({size} MB)")
         elif args.cmd == "up":
-            lab = boot(args.robots)
+            with exclusive():
+                lab = boot(args.robots)
             print(f"{len(lab.robots)} robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
             for r in lab.robots:
                 print(f"  {r.name} {r.user}@{r.address} spec {r.spec}")
@@ -797,7 +822,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             cmd = [*_ssh_base(Path(lab.dir)), f"{r.user}@{r.address}", *args.command]
             return subprocess.call(cmd)
         elif args.cmd == "down":
-            print(json.dumps(teardown()))
+            with exclusive():
+                print(json.dumps(teardown()))
             rest = leftovers()
             if rest:
                 print("left behind: " + ", ".join(rest))

@@ -7,6 +7,7 @@ must leave nothing behind (namespaces, processes, cgroups, mounts, files).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -121,14 +122,19 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabControl]:
         need_tool(tool)
     need(Path("/sys/fs/cgroup").is_dir(), "needs cgroups for systemd-nspawn")
     need(shutil.which("ansible-playbook", path=str(Path(sys.executable).parent)) is not None, "needs ansible-core")
-    try:
-        lab = robotlab.boot(ROBOTS)
-    except robotlab.LabError as exc:
-        robotlab.teardown()
-        pytest.fail(f"the robot lab did not boot: {exc}")
-    try:
-        yield LabControl(lab, tmp_path_factory.mktemp("lab"))
-    finally:
-        robotlab.teardown()
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(robotlab.exclusive())
+        except robotlab.LabError as exc:
+            pytest.fail(str(exc))
+        try:
+            lab = robotlab.boot(ROBOTS)
+        except robotlab.LabError as exc:
+            robotlab.teardown()
+            pytest.fail(f"the robot lab did not boot: {exc}")
+        try:
+            yield LabControl(lab, tmp_path_factory.mktemp("lab"))
+        finally:
+            robotlab.teardown()
     left = robotlab.leftovers()
     assert not left, f"the lab left things behind: {left}"
