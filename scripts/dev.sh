@@ -66,6 +66,19 @@ case "${1:-}" in
     shift
     "$VENV/bin/python" -m pytest "$@"
     ;;
+  bench)
+    # Each benchmark prints its figures and ratios against a baseline measured in the same run.
+    python_setup dev
+    shift
+    names=("$@")
+    [ ${#names[@]} -gt 0 ] || names=(spec maps store supervisor bags deploy)
+    rc=0
+    for n in "${names[@]}"; do
+      echo "== bench_$n"
+      "$VENV/bin/python" -m "bench.bench_$n" || rc=1
+    done
+    exit $rc
+    ;;
   compat)
     # The robots run Ubuntu 22.04: Python 3.10 with the distro's numpy 1.21.5, scipy 1.8.0 and
     # Pillow 9.0.1. Run the robot-side tests (spec, render, maps, store, components) on exactly that.
@@ -88,7 +101,7 @@ case "${1:-}" in
     "$V310/bin/python" -m pytest -q tests/schema tests/render tests/maps tests/store tests/components tests/test_cli.py "$@"
     ;;
   *)
-    echo "usage: bash scripts/dev.sh demo|test|compat [pytest args]" >&2
+    echo "usage: bash scripts/dev.sh demo|test|compat [pytest args] | bench [NAME...]" >&2
     exit 2
     ;;
 esac
