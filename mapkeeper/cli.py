@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from mapkeeper import __version__
-from mapkeeper.commands import GROUPS
+from mapkeeper.commands import registrars
 from mapkeeper.errors import MapkeeperError
 
 __all__ = ["build_parser", "main"]
@@ -31,8 +31,8 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the full parser with every command group registered."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Build the parser: only ``command``'s group when it names one, else every group (help, errors)."""
     parser = _Parser(
         prog="mapkeeper",
         description="One typed spec per ROS 2 robot: render its slam_toolbox / Nav2 / systemd files, "
@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mapkeeper {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for register in GROUPS:
+    for register in registrars(command):
         register(sub)
     for choice in sub.choices.values():
         choice.set_defaults(group_parser=choice)
@@ -50,8 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; return its exit code (0 done, 1 check found a problem, 2 bad input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args_list = list(argv if argv is not None else sys.argv[1:])
+    first = args_list[0] if args_list and not args_list[0].startswith("-") else None
+    parser = build_parser(first)
+    args = parser.parse_args(args_list)
     handler = getattr(args, "handler", None)
     if handler is None:  # a group given without its verb: show that group's usage, exit 2
         group = getattr(args, "group_parser", None)
