@@ -97,23 +97,68 @@ def _import(args: argparse.Namespace) -> int:
     import yaml
 
     from mapkeeper import printer
+    from mapkeeper.errors import SpecError, UsageError
+    from mapkeeper.schema.slam import DERIVED
     from mapkeeper.schema.slam_import import import_slam_yaml
 
-    result = import_slam_yaml(args.slam_yaml, version=args.version)
+    launch_vars: dict[str, str] = {}
+    for item in args.var:
+        name, eq, value = item.partition("=")
+        if not eq or not name:
+            raise UsageError(f"--var {item!r}: give NAME=VALUE (e.g. --var namespace=robot1)")
+        launch_vars[name] = value
+    src = args.slam_yaml
+    try:
+        result = import_slam_yaml(src, version=args.version, node=args.node, launch_vars=launch_vars)
+    except SpecError as exc:
+        if not args.json:
+            raise
+        where = exc.path if exc.path is not None else src
+        error = {"file": str(where), "line": exc.line, "field": None, "message": exc.message}
+        printer.emit_json({"ok": False, "source": str(src), "errors": [error]})
+        return 2
     if args.json:
         printer.emit_json(result.to_json())
-        return 0
-    for item in result.unknown:
-        where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
-        printer.warn(f"{where}: {item['name']}: unknown key, not imported: {item['message']}")
-    for item in result.invalid:
-        where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
-        printer.warn(f"{where}: {item['name']}: not imported: {item['message']}")
-    for item in result.missing:
-        printer.warn(f"{args.slam_yaml}: {item['name']}: {item['message']}")
-    lines = [f"# imported from {args.slam_yaml} against the stock slam_toolbox {result.version} set"]
-    lines.extend(f"# {hint}" for hint in result.derived_hints())
-    text = yaml.safe_dump(result.spec_section(), sort_keys=False, default_flow_style=False, allow_unicode=True)
+        return 0 if result.ok else 2
+
+    def at(line: int | None) -> str:
+        return f"{src}:{line}" if line else str(src)
+
+    for note in result.notes:
+        printer.warn(f"{at(note['line'])}: {note['message']}")
+    for item in result.routed:
+        if item["to"] not in DERIVED.values():
+            printer.warn(f"{at(item['line'])}: {item['name']} -> {item['to']}: {item['message']}")
+    for item in result.dropped:
+        printer.warn(f"{at(item['line'])}: {item['name']}: not imported: {item['message']}")
+    summary = result.not_set_summary()
+    if summary is not None:
+        printer.warn(f"{src}: {summary}")
+        for m in result.not_set:
+            if m["imported"]:
+                printer.warn(f"  {m['name']}: {m['message']}")
+    if not result.ok:
+        for e in result.errors:
+            printer.error(f"{at(e['line'])}: {e['field']}: {e['message']}")
+        printer.error(f"{src}: {len(result.errors)} value(s) the node would refuse or ignore: nothing imported")
+        return 2
+    blocks = ", ".join(f"{b['name']} (line {b['lines'][0]})" for b in result.blocks)
+    lines = [
+        f"# imported from {src} for node {result.node} (blocks: {blocks}) against the stock slam_toolbox "
+        f"{result.version} set",
+        "# merge frames and lidar into the spec; replace its slam.overrides and slam.kept_map_parameters",
+    ]
+    derived = [f"{i['name']} -> {i['to']}" for i in result.routed if i["to"] in DERIVED.values()]
+    if derived:
+        lines.append(f"# derived from frames/lidar: {', '.join(derived)}")
+    if "range_max" in result.lidar:
+        lines.append(
+            "# lidar.range_max is what the file's max_laser_range needs; if the lidar reaches less, lower it and keep "
+            "max_laser_range as an override (at most 1 m / 25% above it)"
+        )
+    text = yaml.safe_dump(
+        result.fragment(), sort_keys=False, default_flow_style=False, allow_unicode=True, width=10_000
+    )
     printer.line("\n".join(lines))
     printer.line(text.rstrip("\n"))
     return 0
@@ -176,14 +221,29 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     p = sub.add_parser(
         "import",
-        help="turn an existing slam.yaml into spec overrides against the stock parameter set",
-        description="Read a robot's slam.yaml and print the spec's slam section: every parameter that "
-        "differs from the stock mapper_params_online_async.yaml becomes an override (reason from the "
-        "line's comment). Unknown keys, wrongly typed values and stock parameters the file lacks are "
-        "reported on stderr (or in --json).",
+        help="turn an existing slam_toolbox parameter file into a spec fragment that validates",
+        description="Read a robot's slam_toolbox parameter file as the node reads it (rcl's parser, rclcpp's "
+        "node-name matching: slam_toolbox:, /**:, /**: -> slam_toolbox:, namespaces, $(var ...)) and print the "
+        "spec fragment that renders the same parameters: frames and lidar for the derived parameters, "
+        "slam.overrides for values that differ from the stock mapper_params_online_async.yaml (reason from "
+        "the line's comment), kept_map_parameters and start_order for the start settings. What is not "
+        "imported, and what the file leaves at code defaults, is reported on stderr (or in --json). Exit 2 "
+        "when the node would refuse a value or a parameter is unknown.",
     )
-    p.add_argument("slam_yaml", type=Path, help="the robot's slam.yaml")
+    p.add_argument("slam_yaml", type=Path, help="the robot's slam_toolbox parameter file")
     p.add_argument("--version", default="2.6.10", choices=["2.6.10"], help="slam_toolbox release (default 2.6.10)")
+    p.add_argument(
+        "--node",
+        default="/slam_toolbox",
+        help="fully qualified name of the node the file configured (default /slam_toolbox, as mapkeeper launches it)",
+    )
+    p.add_argument(
+        "--var",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="value of a launch argument used as $(var NAME) in the file (default: empty)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.set_defaults(handler=_import)
 

@@ -17,7 +17,7 @@ from pydantic import ValidationError
 from mapkeeper.errors import SpecError
 from mapkeeper.schema.models import RobotSpec, RuleErrors
 
-__all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
+__all__ = ["LoadedSpec", "Located", "compose_node", "load_spec", "parse_spec"]
 
 # CPython's own SHA-256: hashlib would first initialise OpenSSL, a noticeable part of `validate`'s start-up.
 try:
@@ -85,14 +85,24 @@ _COMPOSER: Any = getattr(yaml, "CSafeLoader", _LineLoader)
 _CONSTRUCTOR = _LineLoader("")
 
 
-def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
+def compose_node(text: str, path: Path) -> yaml.Node | None:
+    """The YAML node tree of ``text`` (None for an empty document); SpecError with the line on bad YAML.
+
+    The one composition step of every YAML file mapkeeper reads (specs here, slam.yaml in
+    :mod:`.slam_import`), so both get the same limits and messages.
+    """
     try:
-        node = yaml.compose(text, Loader=_COMPOSER)
+        node: yaml.Node | None = yaml.compose(text, Loader=_COMPOSER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or str(exc)
         raise SpecError(f"not valid YAML: {problem}", path=path, line=line) from None
+    return node
+
+
+def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
+    node = compose_node(text, path)
     lines: dict[Loc, int] = {}
     if node is None:
         return None, lines
