@@ -433,8 +433,12 @@ class _Rcl:
             return
         entries = self.blocks[self.node_idx].entries
         if self.is_new_map:
-            if self.param_idx >= len(entries):
-                raise self.fail(f"Internal error creating param namespace at line {line}", line)
+            if self.param_idx >= len(entries):  # a NULL name in the zero-allocated table (node_params.c:41)
+                raise self.fail(
+                    f"Internal error creating param namespace at line {line} (rcl loses track of a node key that "
+                    f"follows {PARAMS_KEY} in the same mapping: give that node its own top-level block)",
+                    line,
+                )
             self.param_ns, self.num_param_ns = entries[self.param_idx].name, self.num_param_ns + 1
             self.is_new_map = False
         lookup = value if self.param_ns is None else self.param_ns

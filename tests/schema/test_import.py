@@ -422,3 +422,20 @@ def test_an_alias_bomb_and_a_400_digit_value_are_refused(capsys: pytest.CaptureF
     code, _, err = cli(capsys, "import", _bad(tmp_path, "    throttle_scans: " + "9" * 400 + "\n"))
     assert code == 2
     assert "throttle_scans: declared as integer, but rcl reads a string '999" in err
+
+
+def test_a_rendered_slam_yaml_imports_back_to_the_same_file(tmp_path: Path) -> None:
+    """The reasons mapkeeper writes (``# rosorin: why``) come back as the overrides' reasons."""
+    first = render(load_spec(SEED_SPEC))["config/slam.yaml"]
+    src = tmp_path / "slam.yaml"
+    src.write_text(first, encoding="utf-8")
+    r = import_slam_yaml(src)
+    assert r.ok and r.not_set == [] and r.dropped == []
+    spec = tmp_path / "robot.yaml"
+    spec.write_text(yaml.safe_dump(merged_spec(r.fragment()), sort_keys=False), encoding="utf-8")
+    again = render(load_spec(spec))["config/slam.yaml"]
+
+    def body(text: str) -> list[str]:  # the header names the spec's hash, which differs
+        return text.splitlines()[text.splitlines().index("slam_toolbox:") :]
+
+    assert body(again) == body(first)

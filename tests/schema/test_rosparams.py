@@ -225,3 +225,23 @@ def test_an_alias_bomb_is_refused_before_anything_expands(tmp_path: Path) -> Non
     with pytest.raises(SpecError, match="Will not support aliasing") as exc:
         read_param_file(src)
     assert exc.value.line == 3
+
+
+def test_a_node_key_after_ros_parameters_in_one_mapping_is_refused_as_rcl_refuses_it(tmp_path: Path) -> None:
+    # parse.c:844-849 takes the nested ros__parameters map for a parameter namespace (its depth test
+    # counts node names that were already removed), and the new node has no parameter to name it by.
+    src = tmp_path / "p.yaml"
+    src.write_text(
+        "/**:\n  ros__parameters:\n    use_sim_time: false\n  slam_toolbox:\n    ros__parameters:\n"
+        "      resolution: 0.05\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(SpecError, match="Internal error creating param namespace at line 6") as exc:
+        read_param_file(src)
+    assert "its own top-level block" in str(exc.value)
+    src.write_text(
+        "/**:\n  ros__parameters:\n    use_sim_time: false\nslam_toolbox:\n  ros__parameters:\n    resolution: 0.05\n",
+        encoding="utf-8",
+    )
+    _, blocks, _ = read_param_file(src)
+    assert [b.name for b in blocks] == ["/**", "slam_toolbox"]
