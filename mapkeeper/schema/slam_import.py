@@ -35,6 +35,7 @@ from typing import Any
 
 from mapkeeper.errors import SpecError
 from mapkeeper.schema.rosparams import (
+    PARAMS_KEY,
     RosValue,
     rcl_scalar,
     read_param_file,
@@ -433,6 +434,12 @@ def import_slam_yaml(
     result.notes = [{"line": line, "message": msg} for line, msg in notes]
     result.blocks = [{"name": b.name, "lines": b.lines} for b in resolved.used]
     result.other_blocks = [{"name": b.name, "lines": b.lines} for b in resolved.ignored]
+    if not blocks:
+        raise SpecError(
+            f"no node block in the file: rcl reads parameters only below a node name, e.g. "
+            f"slam_toolbox: ros__parameters: ... ({PARAMS_KEY} at the top level is refused)",
+            path=src,
+        )
     if not resolved.used:
         found = ", ".join(f"{b.name!r} (line {b.lines[0]})" for b in blocks) or "none"
         raise SpecError(

@@ -401,6 +401,7 @@ def test_files_rcl_refuses_are_exit_2_in_a_real_process(tmp_path: Path) -> None:
         ("ros__parameters:\n  resolution: 0.05\n", "There are no node names before ros__parameters"),
         ("slam_toolbox:\n  ros__parameters:\n    a: &x 1\n    b: *x\n", "Will not support aliasing"),
         ("slam_toolbox:\n  ros__parameters:\n    resolution:\n", "No value at line 3"),
+        ("", "no node block in the file"),
     ):
         src = tmp_path / "x.yaml"
         src.write_text(text, encoding="utf-8")
