@@ -1,0 +1,91 @@
+"""Decoders for the messages `bag check` reads, bound to one open bag.
+
+ROS 2 payloads go through the CDR fast path of :mod:`._cdr` (no Python object per message);
+ROS 1 bags and anything the fast path does not recognise (big-endian CDR) fall back to rosbags'
+deserializer through :meth:`BagReader.deserialize`, so a surprise costs speed, never correctness.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mapkeeper.bags import _cdr
+from mapkeeper.bags.reader import BagReader
+
+__all__ = [
+    "BATTERY",
+    "LASER_SCAN",
+    "ODOMETRY",
+    "STRING",
+    "TF_MESSAGE",
+    "TF_TYPES",
+    "Decoders",
+]
+
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
+ODOMETRY = "nav_msgs/msg/Odometry"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_TYPES = {TF_MESSAGE, "tf/msg/tfMessage"}  # the second: ROS 1 bags recorded before tf2
+STRING = "std_msgs/msg/String"
+BATTERY = "sensor_msgs/msg/BatteryState"
+
+
+def _stamp_ns(header: object) -> int:
+    stamp = header.stamp  # type: ignore[attr-defined]
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+class Decoders:
+    """The checks' view of each message type they read, for one open bag."""
+
+    def __init__(self, bag: BagReader) -> None:
+        self._bag = bag
+        self._cdr = bag.ros2
+
+    def scan(self, raw: bytes) -> _cdr.ScanView:
+        """A sensor_msgs/msg/LaserScan: header, angles, limits and the ranges."""
+        view = _cdr.read_scan(raw) if self._cdr else None
+        if view is not None:
+            return view
+        m = self._bag.deserialize(raw, LASER_SCAN)
+        return _cdr.ScanView(
+            _stamp_ns(m.header),
+            m.header.frame_id,
+            m.angle_min,
+            m.angle_max,
+            m.angle_increment,
+            m.range_min,
+            m.range_max,
+            np.asarray(m.ranges, dtype=np.float32),
+        )
+
+    def odometry(self, raw: bytes) -> _cdr.Pose2D:
+        """A nav_msgs/msg/Odometry reduced to its frames and planar pose."""
+        pose = _cdr.read_odometry(raw) if self._cdr else None
+        if pose is not None:
+            return pose
+        m = self._bag.deserialize(raw, ODOMETRY)
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        return _cdr.Pose2D(
+            _stamp_ns(m.header), m.header.frame_id, m.child_frame_id, p.x, p.y, _cdr.yaw_of(q.x, q.y, q.z, q.w)
+        )
+
+    def tf(self, raw: bytes, msgtype: str) -> list[_cdr.TfEdge]:
+        """Every transform of a TF message (tf2 or ROS 1 tf), reduced to the plane."""
+        edges = _cdr.read_tf(raw) if self._cdr and msgtype == TF_MESSAGE else None
+        if edges is not None:
+            return edges
+        out = []
+        for t in self._bag.deserialize(raw, msgtype).transforms:
+            tr, q = t.transform.translation, t.transform.rotation
+            yaw = _cdr.yaw_of(q.x, q.y, q.z, q.w)
+            out.append(_cdr.TfEdge(_stamp_ns(t.header), t.header.frame_id, t.child_frame_id, tr.x, tr.y, yaw))
+        return out
+
+    def string(self, raw: bytes) -> str:
+        """The text of a std_msgs/msg/String."""
+        return str(self._bag.deserialize(raw, STRING).data)
+
+    def battery_status(self, raw: bytes) -> int:
+        """power_supply_status of a sensor_msgs/msg/BatteryState."""
+        return int(self._bag.deserialize(raw, BATTERY).power_supply_status)
