@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.mapfolder import HISTORY, MapFolder
 from mapkeeper.schema.slam import ResolvedSlam, resolve_slam
 
 if TYPE_CHECKING:
@@ -250,6 +251,7 @@ def context(loaded: LoadedSpec, resolved: ResolvedSlam | None = None) -> dict[st
     maps = spec.maps
     services = spec.services
     d = maps.directory
+    folder = MapFolder.from_maps(maps)
     ros_setup = f"/opt/ros/{robot.ros_distro}/setup.bash"
     ws_setup = f"{robot.workspace}/install/setup.bash"
     spec_on_robot = f"{ON_ROBOT['spec_dir']}/{robot.name}.yaml"
@@ -294,15 +296,16 @@ def context(loaded: LoadedSpec, resolved: ResolvedSlam | None = None) -> dict[st
             "changes": slam.changes,
         },
         "maps": maps,
+        "names": folder.to_json(),
         "paths": {
             "maps": d,
             "kept": f"{d}/{maps.kept}",
             "live": f"{d}/{maps.live}",
             "original": f"{d}/{maps.original}",
-            "keepout_mask": f"{d}/{maps.live}_keepout.yaml",
+            "keepout_mask": f"{d}/{folder.keepout_mask_name}",
             "last_pose": f"{d}/{maps.last_pose}",
             "home_pose": f"{d}/{maps.home_pose}",
-            "history": f"{d}/history",
+            "history": f"{d}/{HISTORY}",
             "ros_setup": ros_setup,
             "ws_setup": ws_setup,
             "ros_prefix": ros_prefix,

@@ -23,7 +23,8 @@ from mapkeeper.components.notify import Notifier
 from mapkeeper.components.posememory import start_pose
 from mapkeeper.components.runner import Runner
 from mapkeeper.components.supervisor import Boot, Policy, Supervisor
-from mapkeeper.errors import CheckFailed, StoreError
+from mapkeeper.errors import CheckFailed
+from mapkeeper.mapfolder import graph_files
 from mapkeeper.schema.loader import LoadedSpec
 from mapkeeper.store import MapStore
 
@@ -62,8 +63,7 @@ class SimOptions:
 
 def _store(loaded: LoadedSpec) -> MapStore:
     store = MapStore.from_spec(loaded)
-    if not store.root.is_dir():
-        raise StoreError("the maps directory does not exist (maps.directory in the spec)", path=store.root)
+    store.folder.require()
     return store
 
 
@@ -71,11 +71,12 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     """Run the supervisor until SIGTERM / SIGINT (or the sim's ``stop``); 0 on a clean stop."""
     spec = loaded.spec
     store = _store(loaded)
-    maps_dir = store.root
+    folder = store.folder
+    maps_dir = folder.root
     pose, source_name = start_pose(
         maps_dir,
-        spec.maps.last_pose,
-        spec.maps.home_pose,
+        folder.last_pose,
+        folder.home_pose,
         kept_identity=store.identity(),
         identity_of=store.identity_of,
     )
@@ -87,7 +88,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
             store.identity_of(stale) or "none",
             store.identity(),
         )
-    kept = str(maps_dir / spec.maps.kept)
+    kept = str(folder.kept_base)
     notifier = Notifier()
     use_sim = sim or spec.services.supervisor_backend == "sim"
     log.info(
@@ -103,7 +104,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         from mapkeeper.components.simdrive import load_world
 
         robot = load_world(sim_options.world, pose)
-        seed = spec.slam.start_order == "seed" and Path(kept + ".posegraph").exists()
+        seed = spec.slam.start_order == "seed" and Path(graph_files(kept)[0]).exists()
         node = SimSlamToolbox(
             robot,
             SimParams.from_spec(spec),
@@ -117,7 +118,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
             backend=node,
             source=drive,
             store=store,
-            pose_path=maps_dir / spec.maps.last_pose,
+            pose_path=folder.last_pose_path,
             notifier=notifier,
         )
         drive.status_provider = lambda: runner.last_status or core.status()
@@ -129,7 +130,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         if notifier.watchdog_interval_s is not None:
             ros.keepalive = notifier.watchdog
         runner = Runner(
-            core=core, backend=ros, source=ros, store=store, pose_path=maps_dir / spec.maps.last_pose, notifier=notifier
+            core=core, backend=ros, source=ros, store=store, pose_path=folder.last_pose_path, notifier=notifier
         )
         source_close = ros.close
     runner.install_signals()

@@ -32,6 +32,7 @@ from mapkeeper.components.runner import EventSource
 from mapkeeper.components.supervisor import DriverState, MapMessage, PoseEstimate
 from mapkeeper.errors import CheckFailed, SlamError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.mapfolder import GRAPH_SUFFIXES, graph_files
 from mapkeeper.store import MapStore
 
 __all__ = ["FirstMap", "preflight", "run_session", "save_first_map"]
@@ -117,7 +118,7 @@ def save_first_map(store: MapStore, backend: SlamBackend, *, started_ns: int) ->
         rc = backend.serialize_map(str(base))
         if rc != 0:
             raise SlamError(f"serialize_map answered {rc}: the graph was not written")
-        graph = [base.with_name(f"{name}.posegraph"), base.with_name(f"{name}.data")]
+        graph = [stage / f for f in graph_files(name)]
         for p in graph:
             # a 0 result proves nothing: the files must exist, be non-empty and be new
             if not p.is_file() or p.stat().st_size == 0 or p.stat().st_mtime_ns < started_ns:
@@ -132,14 +133,14 @@ def save_first_map(store: MapStore, backend: SlamBackend, *, started_ns: int) ->
         summary = format_summary(stats)
         sizes = (graph[0].stat().st_size, graph[1].stat().st_size)
         with store.lock("mapkeeper mapper", wait_s=10.0):
-            exists = any((store.root / f"{name}.{ext}").exists() for ext in ("posegraph", "data"))
+            exists = any((store.root / f).exists() for f in graph_files(name))
             if exists:
                 folder = store.root / f"remap_{stamp}"
                 stage.rename(folder)
                 fsync_dir(store.root)
                 return FirstMap(folder, False, False, *sizes, summary, stats.to_json())
             # the yaml names its image relatively, so the set moves as it is, the pair last
-            for p in sorted(stage.iterdir(), key=lambda q: q.suffix in (".posegraph", ".data")):
+            for p in sorted(stage.iterdir(), key=lambda q: q.suffix in GRAPH_SUFFIXES):
                 p.replace(store.root / p.name)
             fsync_dir(store.root)
         stage.rmdir()

@@ -45,6 +45,7 @@ from mapkeeper.components.supervisor import (
     Tick,
 )
 from mapkeeper.errors import MapkeeperError, SlamError, StoreError
+from mapkeeper.mapfolder import graph_files
 from mapkeeper.store import GuardRefused, MapStore
 
 __all__ = ["EventSource", "Runner"]
@@ -195,9 +196,7 @@ class Runner:
         self.backend_calls += 1
         try:
             if isinstance(a, LoadGraph):
-                missing = [
-                    Path(a.filename + s).name for s in (".posegraph", ".data") if not Path(a.filename + s).exists()
-                ]
+                missing = [Path(f).name for f in graph_files(a.filename) if not Path(f).exists()]
                 if missing:
                     where = Path(a.filename).parent
                     return GraphResult(now, False, error=f"no kept graph: {' and '.join(missing)} missing in {where}")

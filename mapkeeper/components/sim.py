@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Literal
 
 from mapkeeper.components.backend import GraphSize, MatchType, Pose, wrap_angle
 from mapkeeper.errors import SlamError
+from mapkeeper.mapfolder import graph_files
 
 if TYPE_CHECKING:
     import numpy as np
@@ -223,40 +224,40 @@ class SimGraphError(Exception):
 
 def read_graph(base: str | Path, params: SimParams) -> LoadedGraph:
     """Read a pair the simulator wrote; SimGraphError when either file is missing, short or mismatched."""
-    base = str(base)
+    pg_file, data_file = graph_files(str(base))
     try:
-        pg = Path(base + ".posegraph").read_bytes()
-        data = Path(base + ".data").read_bytes()
+        pg = Path(pg_file).read_bytes()
+        data = Path(data_file).read_bytes()
     except OSError as exc:
         raise SimGraphError(f"cannot open {exc.filename}: {exc.strerror}") from exc
     head = _header()
-    for name, blob in (("posegraph", pg), ("data", data)):
+    for name, blob in ((pg_file, pg), (data_file, data)):
         if not blob.startswith(head):
-            raise SimGraphError(f"{base}.{name}: not a boost binary archive (invalid signature)")
+            raise SimGraphError(f"{name}: not a boost binary archive (invalid signature)")
     off = len(head)
     meta = struct.Struct("<6s8sQddd")
     if len(pg) < off + meta.size:
-        raise SimGraphError(f"{base}.posegraph: input stream error (truncated)")
+        raise SimGraphError(f"{pg_file}: input stream error (truncated)")
     magic, tag, count, ox, oy, oyaw = meta.unpack_from(pg, off)
     if magic != _SIM_MAGIC:
-        raise SimGraphError(f"{base}.posegraph: unsupported archive content")
+        raise SimGraphError(f"{pg_file}: unsupported archive content")
     off += meta.size
     node_bytes = params.posegraph_node_bytes()
     expect = off + count * node_bytes + params.grid_bytes()
     if len(pg) != expect:
-        raise SimGraphError(f"{base}.posegraph: input stream error ({len(pg)} bytes, expected {expect})")
+        raise SimGraphError(f"{pg_file}: input stream error ({len(pg)} bytes, expected {expect})")
     nodes: list[SimNode] = []
     for i in range(count):
         nid, phantom, spoiled, x, y, yaw, tx, ty, tyaw = _NODE.unpack_from(pg, off + i * node_bytes)
         nodes.append(SimNode(nid, Pose(x, y, yaw), Pose(tx, ty, tyaw), bool(phantom), bool(spoiled)))
     dmeta = struct.Struct("<8sQ")
     if len(data) < len(head) + dmeta.size:
-        raise SimGraphError(f"{base}.data: input stream error (truncated)")
+        raise SimGraphError(f"{data_file}: input stream error (truncated)")
     dtag, dcount = dmeta.unpack_from(data, len(head))
     if len(data) != len(head) + dmeta.size + dcount * params.data_node_bytes():
-        raise SimGraphError(f"{base}.data: input stream error (truncated)")
+        raise SimGraphError(f"{data_file}: input stream error (truncated)")
     if dtag != tag or dcount != count:
-        raise SimGraphError(f"{base}.data does not belong to {base}.posegraph (not from the same save)")
+        raise SimGraphError(f"{data_file} does not belong to {pg_file} (not from the same save)")
     return LoadedGraph(nodes, Pose(ox, oy, oyaw), tag)
 
 
@@ -471,7 +472,8 @@ class SimSlamToolbox:
         g = self._graph
         head = _header()
         node_bytes = p.posegraph_node_bytes()
-        with Path(filename + ".posegraph").open("wb") as f:  # in place, like karto: a crash truncates it
+        pg_file, data_file = graph_files(filename)
+        with Path(pg_file).open("wb") as f:  # in place, like karto: a crash truncates it
             f.write(head)
             f.write(struct.pack("<6s8sQddd", _SIM_MAGIC, tag, len(g.nodes), g.origin.x, g.origin.y, g.origin.yaw))
             for i, n in enumerate(g.nodes):
@@ -489,7 +491,7 @@ class SimSlamToolbox:
                     raise SlamError("/slam_toolbox/serialize_map: no answer (the node died)")
             f.write(bytes(p.grid_bytes()))
         dnode = p.data_node_bytes()
-        with Path(filename + ".data").open("wb") as f:
+        with Path(data_file).open("wb") as f:
             f.write(head)
             f.write(struct.pack("<8sQ", tag, len(g.nodes)))
             for n in g.nodes:

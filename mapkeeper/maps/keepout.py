@@ -29,6 +29,7 @@ import numpy as np
 
 from mapkeeper.errors import MapFileError
 from mapkeeper.fsutil import atomic_write_bytes, atomic_write_text
+from mapkeeper.mapfolder import keepout_mask_name
 from mapkeeper.maps.io import OccupancyMap, format_yaml
 
 __all__ = [
@@ -84,10 +85,8 @@ class KeepoutResult:
 
 
 def installed_mask_name(map_yaml: Path) -> Path:
-    """navigation's rule: the map file name without .yaml plus ``_keepout.yaml``, next to the map."""
-    name = map_yaml.name
-    stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
-    return map_yaml.with_name(stem + "_keepout.yaml")
+    """navigation's rule (:func:`mapkeeper.mapfolder.keepout_mask_name`), next to the map."""
+    return map_yaml.with_name(keepout_mask_name(map_yaml.name))
 
 
 def mask_paths(map_yaml: Path) -> tuple[Path, Path]:

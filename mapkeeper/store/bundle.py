@@ -27,8 +27,9 @@ from pathlib import Path, PurePosixPath
 
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import fsync_dir, replace_atomically
+from mapkeeper.mapfolder import HISTORY
 from mapkeeper.store._fs import hash_file, os_error_message, replace_symlink, utc_now
-from mapkeeper.store.core import HISTORY, MapStore
+from mapkeeper.store.core import MapStore
 from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
 
 __all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Literal
 
 from mapkeeper.errors import MapkeeperError, StoreError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.mapfolder import GRAPH_SUFFIXES, HISTORY, IMAGE_FORMATS, META, QUARANTINE, MapFolder, graph_files
 from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store._fs import (
     Digests,
@@ -47,16 +48,11 @@ __all__ = [
     "SaveTransaction",
 ]
 
-META = ".mapkeeper"
-HISTORY = "history"
-QUARANTINE = "quarantine"
-IDENTITY_SUFFIX = ".mapid"
 MIN_FREE_BYTES = 1 << 20
 """Below this much free space the staged files may have been cut short by a full disk: refuse them."""
 
 SaveWhy = Literal["after a drive", "periodic", "remap", "restore", "first map"]
 _GUARDED: frozenset[str] = frozenset({"after a drive", "periodic"})
-_IMAGE_FORMATS = ("pgm", "png")
 
 
 class GuardRefused(StoreError):
@@ -115,8 +111,12 @@ class MapStore:
         live_formats: Sequence[str] = ("pgm",),
         navigation_unit: str | None = None,
         home_pose: str = "home_pose.json",
+        last_pose: str = "last_pose.json",
     ) -> None:
-        self.root = Path(root)
+        self.folder = MapFolder(
+            Path(root), original=original, kept=kept, live=live, last_pose=last_pose, home_pose=home_pose
+        )
+        self.root = self.folder.root
         self.kept = kept
         self.live = live
         self.original = original
@@ -126,13 +126,13 @@ class MapStore:
         self.live_formats = tuple(live_formats)
         self.navigation_unit = navigation_unit
         self.home_pose = home_pose
-        self.meta = self.root / META
-        self.objects = self.meta / "objects"
-        self.staging = self.meta / "staging"
-        self.current = self.meta / "current"
-        self.history_dir = self.root / HISTORY
-        self.quarantine_dir = self.history_dir / QUARANTINE
-        self._lock = StoreLock(self.meta / "lock")
+        self.meta = self.folder.meta
+        self.objects = self.folder.objects
+        self.staging = self.folder.staging
+        self.current = self.folder.current
+        self.history_dir = self.folder.history_dir
+        self.quarantine_dir = self.folder.quarantine_dir
+        self._lock = StoreLock(self.folder.lock_file)
         self._txn: SaveTransaction | None = None
         self._tidy: list[Future[None]] = []
         self._workers: ThreadPoolExecutor | None = None
@@ -155,29 +155,29 @@ class MapStore:
             live_formats=tuple(s.maps.live_formats),
             navigation_unit=s.services.navigation,
             home_pose=s.maps.home_pose,
+            last_pose=s.maps.last_pose,
         )
 
     # ----------------------------------------------------------------- names
     @property
     def graph_names(self) -> tuple[str, str]:
-        """``(<kept>.posegraph, <kept>.data)``."""
-        return f"{self.kept}.posegraph", f"{self.kept}.data"
+        """``(<kept>.posegraph, <kept>.data)`` (:class:`~mapkeeper.mapfolder.MapFolder` owns the names)."""
+        return self.folder.graph_names
 
     @property
     def live_names(self) -> tuple[str, ...]:
         """``<live>.yaml`` and every image format the live image may have."""
-        return (f"{self.live}.yaml", *(f"{self.live}.{f}" for f in _IMAGE_FORMATS))
+        return self.folder.live_names
 
     @property
     def kept_paths(self) -> tuple[Path, Path]:
         """The paths slam_toolbox loads (``map_file_name: <root>/<kept>``)."""
-        a, b = self.graph_names
-        return self.root / a, self.root / b
+        return self.folder.kept_paths
 
     @property
     def keepout_mask(self) -> Path:
         """``<live>_keepout.yaml``: the name navigation looks for beside the live image."""
-        return self.root / f"{self.live}_keepout.yaml"
+        return self.folder.keepout_mask
 
     # ------------------------------------------------------------- locking
     def lock(self, owner: str, *, wait_s: float = 0.0) -> contextlib.AbstractContextManager[None]:
@@ -190,8 +190,7 @@ class MapStore:
         return self._lock.is_locked()
 
     def _check_root(self) -> None:
-        if not self.root.is_dir():
-            raise StoreError("the maps directory does not exist (maps.directory in the spec)", path=self.root)
+        self.folder.require()
 
     @contextlib.contextmanager
     def _writing(self, owner: str) -> Iterator[None]:
@@ -322,7 +321,7 @@ class MapStore:
             return problems
         for name in self.graph_names:
             link = self.root / name
-            want = f"{META}/current/{name}"
+            want = self.folder.current_link(name)
             if not link.is_symlink() or str(link.readlink()) != want:
                 problems.append(Problem(name, "mismatched", f"is not the store's link to {want}"))
         return problems
@@ -333,10 +332,7 @@ class MapStore:
         v = self.kept_version()
         return v.identity if v else None
 
-    @staticmethod
-    def identity_file(path: Path) -> Path:
-        """The identity sidecar of a mask or pose file: ``<file>.mapid``."""
-        return path.with_name(path.name + IDENTITY_SUFFIX)
+    identity_file = staticmethod(MapFolder.identity_file)
 
     def identity_of(self, path: Path) -> str | None:
         """The identity a file was stamped with, or None when it has no (readable) sidecar."""
@@ -388,7 +384,7 @@ class MapStore:
         """The keepout mask and home pose when they exist and do not carry the kept identity."""
         kept = self.identity()
         out: list[Path] = []
-        for p in (self.keepout_mask, self.root / self.home_pose):
+        for p in (self.keepout_mask, self.folder.home_pose_path):
             if p.exists() and self.identity_of(p) != kept:
                 out.append(p)
         return out
@@ -541,7 +537,7 @@ class MapStore:
         for name in (*self.graph_names, *self.live_names):
             link = self.root / name
             if name in version.files:
-                want = f"{META}/current/{name}"
+                want = self.folder.current_link(name)
                 if link.is_symlink() and str(link.readlink()) == want:
                     continue
                 if link.is_file() and not link.is_symlink() and not link.samefile(version.path / name):
@@ -559,7 +555,7 @@ class MapStore:
 
     def _keep_aside(self, path: Path, stamp: str) -> None:
         """A foreign file at a managed name is linked into .mapkeeper/replaced/ before being replaced."""
-        aside = self.meta / "replaced" / stamp
+        aside = self.folder.replaced / stamp
         aside.mkdir(parents=True, exist_ok=True)
         target = aside / path.name
         with contextlib.suppress(FileNotFoundError):
@@ -683,7 +679,7 @@ class MapStore:
             os.link(p, stage / p.name)
             files[p.name] = (stage / p.name, None)
         ident: str | None = None
-        orig = self.root / f"{self.original}.posegraph"
+        orig = self.root / self.folder.original_graph_names[0]
         note = "files found at the kept paths before the store managed them"
         if orig.is_file():
             ident = f"{self.original}@{hash_file(orig)[0][:12]}"
@@ -710,7 +706,7 @@ class MapStore:
         with self._writing("mapkeeper install-first"):
             if self.kept_exists():
                 return False
-            src = {n: self.root / f"{name}.{n.rsplit('.', 1)[1]}" for n in self.graph_names}
+            src = {n: self.root / f for n, f in zip(self.graph_names, graph_files(name), strict=True)}
             for p in src.values():
                 if not p.is_file():
                     raise StoreError(
@@ -733,15 +729,15 @@ class MapStore:
         """Make a fresh mapping in ``folder`` (one graph pair + its image) the kept map with a new identity."""
         folder = Path(folder)
         self._refuse_if_navigating(navigation_active, "commit a remap")
-        graphs = sorted(folder.glob("*.posegraph"))
+        graphs = sorted(folder.glob(f"*{GRAPH_SUFFIXES[0]}"))
         if len(graphs) != 1:
             raise StoreError(
-                f"expected exactly one .posegraph in the remap folder, found {len(graphs)}"
+                f"expected exactly one {GRAPH_SUFFIXES[0]} in the remap folder, found {len(graphs)}"
                 + (f" ({', '.join(g.name for g in graphs)})" if graphs else ""),
                 path=folder,
             )
         base = graphs[0].with_suffix("")
-        data = base.with_suffix(".data")
+        data = Path(graph_files(str(base))[1])
         if not data.is_file():
             raise StoreError(f"{graphs[0].name} has no partner {data.name}: the pair belongs together", path=data)
         yamls = [base.with_suffix(".yaml")] if base.with_suffix(".yaml").is_file() else sorted(folder.glob("*.yaml"))
@@ -979,7 +975,7 @@ def _normalize_image_key(yaml_path: Path, folder: Path) -> Path:
     elif image != name:
         raise MapFileError(f"image: {image!r} is not beside the YAML in the save folder", path=yaml_path)
     p = folder / name
-    if p.suffix.lstrip(".") not in _IMAGE_FORMATS or p.stem != yaml_path.stem:
+    if p.suffix.lstrip(".") not in IMAGE_FORMATS or p.stem != yaml_path.stem:
         raise MapFileError(f"image: {image!r} must be {yaml_path.stem}.pgm or .png", path=yaml_path)
     return p
 
@@ -997,7 +993,7 @@ def _stage_image(yaml_src: Path, image_base: Path) -> None:
         raise MapFileError("image: missing", path=yaml_src)
     src = Path(image) if Path(image).is_absolute() else yaml_src.parent / image
     ext = src.suffix.lstrip(".").lower()
-    if ext not in _IMAGE_FORMATS:
+    if ext not in IMAGE_FORMATS:
         raise MapFileError(f"image: {image!r} is not a .pgm or .png", path=yaml_src)
     dest = image_base.with_suffix(f".{ext}")
     shutil.copyfile(src, dest)

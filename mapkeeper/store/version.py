@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import atomic_write_text
+from mapkeeper.mapfolder import graph_files
 from mapkeeper.store._fs import HashCache
 
 __all__ = ["MANIFEST", "FileEntry", "Problem", "Version", "Why", "read_manifest", "verify_files"]
@@ -62,7 +63,7 @@ class Version:
 
     def graph_bytes(self, kept_name: str) -> int:
         """Size of the graph pair (posegraph + data) in bytes."""
-        return sum(self.files[n].size for n in (f"{kept_name}.posegraph", f"{kept_name}.data") if n in self.files)
+        return sum(self.files[n].size for n in graph_files(kept_name) if n in self.files)
 
     def to_json(self) -> dict[str, Any]:
         """The manifest document (also what ``maps list --json`` shows per version)."""
