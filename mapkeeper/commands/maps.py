@@ -21,12 +21,14 @@ __all__ = ["register"]
 
 
 def _store(args: argparse.Namespace) -> MapStore:
+    from mapkeeper.components.units import navigation_probe
     from mapkeeper.schema import load_spec
     from mapkeeper.store import MapStore
 
     path = spec_path(args)
     assert path is not None
-    return MapStore.from_spec(load_spec(path).with_maps_dir(args.maps_dir))
+    loaded = load_spec(path).with_maps_dir(args.maps_dir)
+    return MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
 
 
 def _mb(n: int) -> str:

@@ -23,6 +23,7 @@ from mapkeeper.components.notify import Notifier
 from mapkeeper.components.posememory import start_pose
 from mapkeeper.components.runner import Runner
 from mapkeeper.components.supervisor import Boot, Policy, Supervisor
+from mapkeeper.components.units import navigation_probe
 from mapkeeper.errors import CheckFailed
 from mapkeeper.mapfolder import graph_files
 from mapkeeper.schema.loader import LoadedSpec
@@ -62,7 +63,7 @@ class SimOptions:
 
 
 def _store(loaded: LoadedSpec) -> MapStore:
-    store = MapStore.from_spec(loaded)
+    store = MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
     store.folder.require()
     return store
 

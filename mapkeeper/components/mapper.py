@@ -30,6 +30,7 @@ from pathlib import Path
 from mapkeeper.components.backend import Pose, SlamBackend
 from mapkeeper.components.runner import EventSource
 from mapkeeper.components.supervisor import DriverState, MapMessage, PoseEstimate
+from mapkeeper.components.units import unit_active
 from mapkeeper.errors import CheckFailed, SlamError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.mapfolder import GRAPH_SUFFIXES, graph_files
@@ -48,17 +49,14 @@ def preflight(
 ) -> list[str]:
     """Why a first-map session must not start now (empty when it may)."""
     problems: list[str] = []
-    try:
-        active = subprocess.run(
-            [systemctl, "is-active", "--quiet", f"{navigation_unit}.service"], check=False, capture_output=True
-        )
-        if active.returncode == 0:
-            problems.append(
-                f"{navigation_unit} is running: it runs its own slam_toolbox under the same name; "
-                f"stop it first: sudo systemctl stop {navigation_unit}"
-            )
-    except FileNotFoundError:
+    active = unit_active(f"{navigation_unit}.service", systemctl=systemctl)
+    if active is None:
         log.warning("%s not found: cannot tell whether %s runs", systemctl, navigation_unit)
+    elif active:
+        problems.append(
+            f"{navigation_unit} is running: it runs its own slam_toolbox under the same name; "
+            f"stop it first: sudo systemctl stop {navigation_unit}"
+        )
     try:
         r = subprocess.run([pgrep, "-af", SLAM_PROCESS_PATTERN], check=False, capture_output=True, text=True)
         others = [ln for ln in r.stdout.splitlines() if ln.strip() and ln.split()[0] != str(os.getpid())]

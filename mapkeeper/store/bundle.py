@@ -28,9 +28,10 @@ from pathlib import Path, PurePosixPath
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import fsync_dir, replace_atomically
 from mapkeeper.mapfolder import HISTORY
-from mapkeeper.store._fs import hash_file, os_error_message, replace_symlink, utc_now
+from mapkeeper.store._fs import hash_file, os_error_message, utc_now
 from mapkeeper.store.core import MapStore
 from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
+from mapkeeper.store.writer import StagedFiles, StoreWriter
 
 __all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]
 
@@ -173,19 +174,19 @@ def import_bundle(
     bundle = Path(bundle)
     if not bundle.is_file():
         raise StoreError("no such bundle", path=bundle)
-    store._refuse_if_navigating(navigation_active, "import a bundle")
-    with store._writing("mapkeeper import"):
+    store.refuse_while_navigating(navigation_active, "import a bundle")
+    with store.writer("mapkeeper import") as w:
         work = store.meta / f"import-{secrets.token_hex(4)}"
         work.mkdir()
         try:
-            return _import(store, bundle, work, replace)
+            return _import(store, w, bundle, work, replace)
         except OSError as exc:
             raise StoreError(f"import failed: {os_error_message(exc)}", path=bundle) from exc
         finally:
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportResult:
+def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: bool) -> ImportResult:
     _unpack(bundle, work)
     try:
         index = json.loads((work / BUNDLE_INDEX).read_text(encoding="utf-8"))
@@ -284,13 +285,13 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
     top = max(store.versions(), key=lambda x: x.seq)
     source = read_manifest(store.history_dir / kept_stamp)
     if current is None and top.stamp == kept_stamp:
-        replace_symlink(store.current, f"../{HISTORY}/{kept_stamp}")
+        w.point_current(kept_stamp)
         kept = read_manifest(store.history_dir / kept_stamp, kept=True)
-        store._sync_links(kept)
-        store._rotate()
+        w.sync_links(kept)
+        w.rotate()
     else:
-        files: dict[str, tuple[Path, FileEntry | None]] = {n: (source.path / n, e) for n, e in source.files.items()}
-        kept, _ = store._commit_version(
+        files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
+        kept, _ = w.commit_version(
             files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
         )
     stamp = utc_now().strftime("%Y%m%d_%H%M%S")
@@ -300,6 +301,6 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
         if dest.is_file():
             if name not in conflicts:
                 continue
-            store._keep_aside(dest, f"import_{stamp}")
+            w.keep_aside(dest, f"import_{stamp}")
         replace_atomically(src, dest)
     return ImportResult(kept, added, skipped, sorted(extras))

@@ -65,7 +65,7 @@ def test_install_first_graph_only_and_spec_settings(tmp_path: Path) -> None:
     for ext in ("yaml", "pgm"):
         (maps / f"{ORIGINAL}.{ext}").unlink()
     loaded = load_spec(write_spec(tmp_path / "robot.yaml", maps))
-    s = MapStore.from_spec(loaded)
+    s = MapStore.from_spec(loaded, navigation_active=None)
     assert s.guard == loaded.spec.keeping.growth_guard and s.navigation_unit == "rosorin-nav"
     assert s.live_formats == ("pgm", "png") and s.spec_hash == loaded.sha256 and s.history == 10
     assert s.install_first(ORIGINAL)

@@ -1,0 +1,259 @@
+"""The store's narrow internal write interface: the one commit point, the kept links, quarantine, recovery.
+
+Everything that makes a version (a save's transaction, install-first, restore, remap, a bundle import)
+goes through :class:`StoreWriter`, which the store hands out only under its lock
+(:meth:`mapkeeper.store.MapStore.writer`). See :mod:`mapkeeper.store` for why the sequence below is
+crash safe.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import shutil
+from pathlib import Path
+
+from mapkeeper.errors import StoreError
+from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.mapfolder import HISTORY, MapFolder
+from mapkeeper.store._fs import Digests, hash_and_fsync, hash_file, os_error_message, replace_symlink, utc_now
+from mapkeeper.store.history import History
+from mapkeeper.store.identity import graph_identity
+from mapkeeper.store.tidy import Tidier
+from mapkeeper.store.version import FileEntry, Version
+
+__all__ = ["StagedFiles", "StoreWriter"]
+
+StagedFiles = dict[str, tuple[Path, FileEntry | None]]
+"""A version's files by name: where the body is now, and its entry when already known (None: hash it)."""
+
+
+class StoreWriter:
+    """Writes versions into one maps folder; only ever used while the store lock is held."""
+
+    def __init__(
+        self, folder: MapFolder, history: History, tidier: Tidier, *, spec_hash: str, warnings: list[str]
+    ) -> None:
+        self.folder = folder
+        self.history = history
+        self.tidier = tidier
+        self.spec_hash = spec_hash
+        self.warnings = warnings
+
+    # ----------------------------------------------------------------------------- the commit point
+    def commit_version(
+        self,
+        files: StagedFiles,
+        *,
+        why: str,
+        identity: str | None,
+        driven_m: float = 0.0,
+        turned_rad: float = 0.0,
+        restored_from: str | None = None,
+        note: str = "",
+        prehashed: Digests | None = None,
+    ) -> tuple[Version, list[str]]:
+        """Store ``files`` as a new immutable version and make it the kept one (the one commit point)."""
+        previous = self.history.kept_version()
+        stamp = self.history.new_stamp()
+        tmp = self.folder.history_dir / f".tmp-{stamp}-{secrets.token_hex(3)}"
+        tmp.mkdir()
+        try:
+            entries = self._link_files(files, tmp, prehashed)
+            graph = entries.get(self.folder.graph_names[0])
+            ident = identity or (previous.identity if previous else None)
+            if ident is None:
+                ident = graph_identity(self.folder.kept, graph.sha256 if graph else "unknown")
+            version = Version(
+                stamp=stamp,
+                path=self.folder.history_dir / stamp,
+                seq=self.history.next_seq(),
+                created=utc_now().strftime("%Y-%m-%dT%H:%M:%SZ"),
+                why=why,
+                identity=ident,
+                previous=previous.stamp if previous else None,
+                spec_hash=self.spec_hash,
+                files=entries,
+                driven_m=driven_m,
+                turned_rad=turned_rad,
+                restored_from=restored_from,
+                note=note,
+                kept=True,
+            )
+            version.write_manifest(tmp)
+            tmp.rename(version.path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        fsync_dir(self.folder.history_dir)
+        self.point_current(stamp)  # the commit point
+        # From here on the version is kept; tidying that fails (a full disk) is redone by the next writer.
+        removed: list[str] = []
+        try:
+            removed = self.sync_links(version)
+            self.tidier.rotate()
+        except OSError as exc:
+            self.warnings.append(
+                f"kept {stamp}, but tidying up failed (the next save retries): {os_error_message(exc)}"
+            )
+        with contextlib.suppress(OSError):
+            self.fix_owner()
+        return version, removed
+
+    def _link_files(self, files: StagedFiles, tmp: Path, prehashed: Digests | None) -> dict[str, FileEntry]:
+        """Hash what is new, link each body into ``objects/<sha256>`` (reusing an identical one) and into ``tmp``."""
+        objects = self.folder.objects
+        entries: dict[str, FileEntry] = {}
+        fresh = [n for n, (_, known) in files.items() if known is None]
+        pre = prehashed.result() if prehashed else {}
+        rest = [files[n][0] for n in fresh if files[n][0] not in pre]
+        by_path = {**pre, **dict(zip(rest, hash_and_fsync(rest), strict=True))}
+        digests = {n: by_path[files[n][0]] for n in fresh}
+        for name, (src, known) in files.items():
+            if known is not None:
+                entries[name] = known
+                os.link(src, tmp / name)
+                continue
+            digest, size = digests[name]
+            obj = objects / digest
+            if not obj.exists():
+                src.chmod(0o444)  # nothing may write a stored version in place (serialize_map would)
+                os.link(src, obj)
+            entries[name] = FileEntry(digest, size)
+            try:
+                os.link(obj, tmp / name)
+            except FileNotFoundError:  # an orphan object was collected just now: keep our own copy
+                src.chmod(0o444)
+                os.link(src, tmp / name)
+        # objects/ itself is not fsynced: the version folder's own links keep the data; a lost object
+        # name only costs one missed dedupe.
+        return entries
+
+    def point_current(self, stamp: str) -> None:
+        """Swap ``.mapkeeper/current`` to ``history/<stamp>`` with one rename(2)."""
+        replace_symlink(self.folder.current, f"../{HISTORY}/{stamp}")
+
+    def rotate(self) -> None:
+        """Rotate history and quarantine (see :mod:`.tidy`)."""
+        self.tidier.rotate()
+
+    # ---------------------------------------------------------------------------------- kept links
+    def sync_links(self, version: Version) -> list[str]:
+        """Make the kept/live names links into ``current`` for the files ``version`` has; drop the others."""
+        removed: list[str] = []
+        changed = False
+        for name in self.folder.managed_names:
+            link = self.folder.root / name
+            if name in version.files:
+                want = self.folder.current_link(name)
+                if link.is_symlink() and str(link.readlink()) == want:
+                    continue
+                if link.is_file() and not link.is_symlink() and not link.samefile(version.path / name):
+                    self.keep_aside(link, version.stamp)
+                replace_symlink(link, want)
+            elif link.is_symlink() or link.exists():
+                if not link.is_symlink():
+                    self.keep_aside(link, version.stamp)
+                link.unlink()
+                removed.append(name)
+                changed = True
+        if changed:
+            fsync_dir(self.folder.root)
+        return removed
+
+    def keep_aside(self, path: Path, stamp: str) -> None:
+        """A foreign file at a managed name is linked into .mapkeeper/replaced/ before being replaced."""
+        aside = self.folder.replaced / stamp
+        aside.mkdir(parents=True, exist_ok=True)
+        target = aside / path.name
+        with contextlib.suppress(FileNotFoundError):
+            target.unlink()
+        os.link(path, target)
+
+    def quarantine(self, folder: Path, reason: str, detail: str) -> Path:
+        """Move ``folder`` to ``history/quarantine/<stamp>`` with a REASON.txt; return where it went."""
+        dest = self.folder.quarantine_dir / self.history.new_stamp()
+        self.folder.quarantine_dir.mkdir(parents=True, exist_ok=True)
+        folder.rename(dest)
+        with contextlib.suppress(OSError):  # a full disk must not hide the refusal itself
+            atomic_write_text(dest / "REASON.txt", f"{reason}: {detail}\n")
+        with contextlib.suppress(OSError):
+            fsync_dir(self.folder.quarantine_dir)
+        return dest
+
+    def fix_owner(self) -> None:
+        """Run as root (a playbook, `sudo mapkeeper maps restore`), hand what was made to the folder's owner.
+
+        Otherwise the supervisor, running as the robot's user, could not rotate or tidy root-owned
+        versions later.
+        """
+        if os.geteuid() != 0:
+            return
+        f = self.folder
+        st = f.root.stat()
+        if st.st_uid == 0:
+            return
+        paths: list[Path] = [f.root / n for n in f.managed_names]
+        for top in (f.meta, f.history_dir):
+            paths.append(top)
+            for dirpath, dirnames, filenames in os.walk(top):
+                paths.extend(Path(dirpath) / n for n in (*dirnames, *filenames))
+        for p in paths:
+            with contextlib.suppress(FileNotFoundError):
+                if p.lstat().st_uid != st.st_uid:
+                    os.lchown(p, st.st_uid, st.st_gid)
+
+    # ------------------------------------------------------------------------------------ recovery
+    def legacy_files(self) -> list[Path]:
+        """Regular files at the kept/live paths that the store does not manage yet (adopted on the next write)."""
+        paths = [self.folder.root / n for n in self.folder.managed_names]
+        return [p for p in paths if p.is_file() and not p.is_symlink()]
+
+    def recover(self) -> None:
+        """Under the lock: clean what an interrupted writer left, adopt legacy files, re-sync links."""
+        self.tidier.clean_leftovers()
+        kept = self.history.kept_version()
+        if kept is not None:
+            for v in self.history.versions():
+                if v.seq > kept.seq:  # made complete, but the kill came before it became the kept version
+                    self.quarantine(
+                        v.path,
+                        "interrupted",
+                        "the save was interrupted before this version "
+                        "became the kept one; the kept version stayed as it was",
+                    )
+            self.sync_links(kept)
+        elif not os.path.lexists(self.folder.current):
+            vs = self.history.versions()
+            if len(vs) == 1 and vs[0].previous is None:
+                self.quarantine(vs[0].path, "interrupted", "the first install was interrupted")
+            if self.legacy_files():
+                self._adopt_legacy()
+        self.tidier.gc_objects()
+
+    def _adopt_legacy(self) -> None:
+        f = self.folder
+        present = [p for p in f.kept_paths if p.is_file() and not p.is_symlink()]
+        if len(present) == 1:
+            raise StoreError(
+                f"found {present[0].name} without its partner: a graph pair belongs together from one save; "
+                "put the pair back (or move the single file aside) before saving",
+                path=present[0],
+            )
+        if not present:
+            return  # only a live image: nothing to continue from, the next save makes the first version
+        files: StagedFiles = {}
+        stage = f.staging / f"adopt_{secrets.token_hex(4)}"
+        stage.mkdir()
+        for p in self.legacy_files():
+            os.link(p, stage / p.name)
+            files[p.name] = (stage / p.name, None)
+        ident: str | None = None
+        orig = f.root / f.original_graph_names[0]
+        note = "files found at the kept paths before the store managed them"
+        if orig.is_file():
+            ident = graph_identity(f.original, hash_file(orig)[0])
+            note += f"; assumed to descend from the original {f.original} (install_live_map.sh made it from there)"
+        self.commit_version(files, why="adopted", identity=ident, note=note)
+        shutil.rmtree(stage, ignore_errors=True)
