@@ -6,11 +6,11 @@
 2. The mapping node runs with the generated slam.yaml (``ros2 launch <package> slam.launch.py`` on the
    robot, the simulator's async node with ``--sim``).
 3. Wait for /map and the map -> base_link transform: the chain is complete.
-4. On stop (SIGINT / SIGTERM): serialize_map + save_map into a staging folder in the maps directory,
-   verify the pair and the image, then make them the original ``<maps.original>.*`` (never over an
-   existing original: then the folder is kept for ``mapkeeper maps commit-remap``), install it as the
-   kept graph when there is none yet (install_live_map.sh's rule: never overwrite), and print the map's
-   statistics in the seed's format.
+4. On stop (SIGINT / SIGTERM): serialize_map + save_map into the store's save transaction, which runs
+   the same guards as every save (mapkeeper.store.guards), then copy the result out as the original
+   ``<maps.original>.*`` (never over an existing original: then into a ``remap_<stamp>`` folder kept for
+   ``mapkeeper maps commit-remap``), commit it as the kept graph when there is none yet
+   (install_live_map.sh's rule: never overwrite), and print the map's statistics in the seed's format.
 
 The probes are injectable (``systemctl`` / ``pgrep`` executables) so tests can play a running unit.
 """
@@ -20,7 +20,6 @@ from __future__ import annotations
 import logging
 import os
 import re
-import shutil
 import subprocess
 import time
 from collections.abc import Callable
@@ -32,8 +31,7 @@ from mapkeeper.components.runner import EventSource
 from mapkeeper.components.supervisor import DriverState, MapMessage, PoseEstimate
 from mapkeeper.components.units import unit_active
 from mapkeeper.errors import CheckFailed, SlamError
-from mapkeeper.fsutil import atomic_write_text, fsync_dir
-from mapkeeper.mapfolder import GRAPH_SUFFIXES, graph_files
+from mapkeeper.fsutil import atomic_write_text
 from mapkeeper.store import MapStore
 
 __all__ = ["FirstMap", "preflight", "run_session", "save_first_map"]
@@ -96,6 +94,8 @@ _FREE_THRESH_LINE = re.compile(r"^(free_thresh:\s*)0\.25\s*$", re.MULTILINE)
 def _fix_free_thresh(yaml_path: Path) -> None:
     """map_saver writes unknown as 205 and free_thresh 0.25: map_server would reload every unknown cell
     as free (1 - 205/255 = 0.196 < 0.25). The original gets 0.196, so unknown stays unknown."""
+    if not yaml_path.is_file():
+        raise SlamError(f"save_map answered 0 but wrote no {yaml_path.name}", path=yaml_path)
     text = yaml_path.read_text(encoding="utf-8")
     fixed = _FREE_THRESH_LINE.sub(lambda m: m.group(1) + "0.196", text)
     if fixed != text:
@@ -103,51 +103,31 @@ def _fix_free_thresh(yaml_path: Path) -> None:
         log.info("%s: free_thresh 0.25 -> 0.196 (map_saver's 205 'unknown' would reload as free)", yaml_path.name)
 
 
-def save_first_map(store: MapStore, backend: SlamBackend, *, started_ns: int) -> FirstMap:
-    """Serialize + save into a staging folder, verify, and keep it as the original (see module doc)."""
+def save_first_map(store: MapStore, backend: SlamBackend) -> FirstMap:
+    """Serialize + save through the store's save transaction (every guard), then keep it (see module doc)."""
     from mapkeeper.maps import format_summary, load_map, map_stats
 
     name = store.original
     stamp = time.strftime("%Y%m%d_%H%M%S", time.gmtime())
-    stage = store.root / f".mapper-{stamp}"
-    stage.mkdir()
-    try:
-        base = stage / name
-        rc = backend.serialize_map(str(base))
+    with store.lock("mapkeeper mapper", wait_s=10.0), store.begin_save("first map", origin=name) as txn:
+        rc = backend.serialize_map(str(txn.graph_base))
         if rc != 0:
             raise SlamError(f"serialize_map answered {rc}: the graph was not written")
-        graph = [stage / f for f in graph_files(name)]
-        for p in graph:
-            # a 0 result proves nothing: the files must exist, be non-empty and be new
-            if not p.is_file() or p.stat().st_size == 0 or p.stat().st_mtime_ns < started_ns:
-                raise SlamError(f"serialize_map answered 0 but {p.name} was not written", path=p)
-        rc = backend.save_map(str(base))
+        rc = backend.save_map(str(txn.image_base))
         if rc != 0:
             raise SlamError(f"save_map answered {rc}" + (" (no map received yet)" if rc == 1 else ""))
-        yaml_path = base.with_name(f"{name}.yaml")
-        _fix_free_thresh(yaml_path)
-        m = load_map(yaml_path)
-        stats = map_stats(m)
-        summary = format_summary(stats)
-        sizes = (graph[0].stat().st_size, graph[1].stat().st_size)
-        with store.lock("mapkeeper mapper", wait_s=10.0):
-            exists = any((store.root / f).exists() for f in graph_files(name))
-            if exists:
-                folder = store.root / f"remap_{stamp}"
-                stage.rename(folder)
-                fsync_dir(store.root)
-                return FirstMap(folder, False, False, *sizes, summary, stats.to_json())
-            # the yaml names its image relatively, so the set moves as it is, the pair last
-            for p in sorted(stage.iterdir(), key=lambda q: q.suffix in GRAPH_SUFFIXES):
-                p.replace(store.root / p.name)
-            fsync_dir(store.root)
-        stage.rmdir()
-        installed = store.install_first(name)
-        return FirstMap(store.root, True, installed, *sizes, summary, stats.to_json())
-    except BaseException:
-        if stage.exists():
-            shutil.rmtree(stage, ignore_errors=True)
-        raise
+        _fix_free_thresh(txn.image_base.with_suffix(".yaml"))
+        files = txn.verify()  # the guards every save passes: a 0 answer proves nothing
+        sizes = tuple(files[n].stat().st_size for n in store.graph_names)
+        original = any((store.root / f).exists() for f in store.folder.original_graph_names)
+        # never over an existing original: then the map waits for `mapkeeper maps commit-remap`
+        folder = store.root / f"remap_{stamp}" if original else store.root
+        yaml_path = txn.export_as(folder, name)[0]
+        installed = not original and not store.kept_exists()
+        if installed:
+            txn.commit(driven_m=0.0, turned_rad=0.0)
+    stats = map_stats(load_map(yaml_path))
+    return FirstMap(folder, not original, installed, sizes[0], sizes[1], format_summary(stats), stats.to_json())
 
 
 def run_session(
@@ -160,7 +140,6 @@ def run_session(
     wait_s: float = 60.0,
 ) -> FirstMap:
     """Wait for /map and map -> base_link, map until stopped, then keep the first map."""
-    started_ns = time.time_ns()
     got_map = False
     pose: Pose | None = None
     plugged = False
@@ -194,4 +173,4 @@ def run_session(
             break
     if not announced:
         raise CheckFailed("stopped before /map and map -> base_link arrived: nothing to keep")
-    return save_first_map(store, backend, started_ns=started_ns)
+    return save_first_map(store, backend)

@@ -297,11 +297,17 @@ class MapStore:
         self._tidier.close()
 
     # --------------------------------------------------------------- saving
-    def begin_save(self, why: SaveWhy) -> SaveTransaction:
-        """Open a save: a fresh staging folder; hold the lock (taken here unless the caller holds it)."""
-        return self._begin(why)
+    def begin_save(self, why: SaveWhy, *, origin: str | None = None, note: str = "") -> SaveTransaction:
+        """Open a save: a fresh staging folder; hold the lock (taken here unless the caller holds it).
 
-    def _begin(self, why: str, *, identity: str | None = None, note: str = "") -> SaveTransaction:
+        ``origin`` starts a new map identity, ``<origin>@<graph sha256[:12]>`` (a first map, a remap);
+        without it the save continues the kept map's identity.
+        """
+        return self._begin(why, origin=origin, note=note)
+
+    def _begin(
+        self, why: str, *, identity: str | None = None, origin: str | None = None, note: str = ""
+    ) -> SaveTransaction:
         if self._txn is not None:
             raise StoreError("a save is already open on this store (commit or abort it first)")
         owns = not self._lock.held
@@ -324,6 +330,7 @@ class MapStore:
                     guard=self.guard,
                     live_formats=self.live_formats,
                     identity=identity,
+                    origin=origin,
                     note=note,
                     on_close=on_close,
                 )

@@ -8,6 +8,7 @@ point (:class:`~mapkeeper.store.writer.StoreWriter`). Every save goes this way, 
 
 from __future__ import annotations
 
+import secrets
 import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -15,9 +16,11 @@ from types import TracebackType
 from typing import TYPE_CHECKING, NoReturn
 
 from mapkeeper.errors import StoreError
-from mapkeeper.store._fs import Digests, os_error_message
+from mapkeeper.fsutil import fsync_dir
+from mapkeeper.mapfolder import graph_files
+from mapkeeper.store._fs import Digests, hash_file, os_error_message
 from mapkeeper.store.guards import Refusal, StagedSave, first_refusal
-from mapkeeper.store.images import convert_image
+from mapkeeper.store.images import convert_image, stage_image
 from mapkeeper.store.version import Version
 from mapkeeper.store.writer import StoreWriter
 
@@ -48,6 +51,7 @@ class SaveTransaction:
         guard: GrowthGuard,
         live_formats: Sequence[str],
         identity: str | None,
+        origin: str | None,
         note: str,
         on_close: Callable[[], None],
     ) -> None:
@@ -60,6 +64,7 @@ class SaveTransaction:
         self._guard = guard
         self._live_formats = tuple(live_formats)
         self._identity = identity
+        self._origin = origin
         self._note = note
         self._on_close = on_close
         self._open = True
@@ -175,6 +180,31 @@ class SaveTransaction:
             f"save failed, the kept map is untouched: {os_error_message(exc)}", path=self.writer.folder.root
         ) from exc
 
+    def export_as(self, dest: Path, name: str) -> list[Path]:
+        """Copy the verified files out as ``dest/<name>.*`` (the pair, the YAML and the image map_saver wrote).
+
+        The mapper keeps its first map as the original this way (or as a remap folder beside it). Each
+        file appears whole (copy, fsync, rename); the image and its YAML first, then ``.data``, then
+        ``.posegraph``, because an existing ``.posegraph`` is what marks a graph (install_live_map.sh).
+        """
+        files = self.verify()
+        names = self.writer.folder
+        dest.mkdir(exist_ok=True)
+        out: list[Path] = []
+        yaml_path = self.image_base.with_suffix(".yaml")
+        if yaml_path.name in files:
+            stage_image(yaml_path, dest / name)
+            out.append(dest / f"{name}.yaml")
+        for src_name, dest_name in reversed(list(zip(names.graph_names, graph_files(name), strict=True))):
+            target = dest / dest_name
+            tmp = target.with_name(f".{dest_name}.{secrets.token_hex(3)}.tmp")
+            shutil.copyfile(files[src_name], tmp)
+            hash_file(tmp, fsync=True)
+            tmp.replace(target)
+            out.append(target)
+        fsync_dir(dest)
+        return out
+
     def commit(self, *, driven_m: float, turned_rad: float) -> Version:
         """Verify the staged files (unless :meth:`verify` did), then make them the kept version atomically."""
         files = self.verify(driven_m=driven_m, turned_rad=turned_rad)
@@ -185,6 +215,7 @@ class SaveTransaction:
                 {n: (p, None) for n, p in files.items()},
                 why=self.why,
                 identity=self._identity,
+                origin=self._origin,
                 driven_m=driven_m,
                 turned_rad=turned_rad,
                 note=self._note,

@@ -48,13 +48,18 @@ class StoreWriter:
         *,
         why: str,
         identity: str | None,
+        origin: str | None = None,
         driven_m: float = 0.0,
         turned_rad: float = 0.0,
         restored_from: str | None = None,
         note: str = "",
         prehashed: Digests | None = None,
     ) -> tuple[Version, list[str]]:
-        """Store ``files`` as a new immutable version and make it the kept one (the one commit point)."""
+        """Store ``files`` as a new immutable version and make it the kept one (the one commit point).
+
+        The version's identity: ``identity``; else with ``origin`` (a first map, a remap) a new one,
+        ``<origin>@<sha256[:12] of the graph>``; else the kept version's (a save continues its map).
+        """
         previous = self.history.kept_version()
         stamp = self.history.new_stamp()
         tmp = self.folder.history_dir / f".tmp-{stamp}-{secrets.token_hex(3)}"
@@ -62,9 +67,9 @@ class StoreWriter:
         try:
             entries = self._link_files(files, tmp, prehashed)
             graph = entries.get(self.folder.graph_names[0])
-            ident = identity or (previous.identity if previous else None)
+            ident = identity or (None if origin else previous.identity if previous else None)
             if ident is None:
-                ident = graph_identity(self.folder.kept, graph.sha256 if graph else "unknown")
+                ident = graph_identity(origin or self.folder.kept, graph.sha256 if graph else "unknown")
             version = Version(
                 stamp=stamp,
                 path=self.folder.history_dir / stamp,

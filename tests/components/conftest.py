@@ -35,11 +35,8 @@ def store_of(maps_dir: Path) -> MapStore:
     return MapStore(maps_dir, original="room_20260928", live_formats=("pgm", "png"))
 
 
-def make_first_map(maps_dir: Path) -> MapStore:
-    """A first room map the way the mapper makes it (async node, one lap), installed as the kept graph."""
-    from mapkeeper.components.mapper import save_first_map
-
-    maps_dir.mkdir(parents=True, exist_ok=True)
+def mapped_node() -> SimSlamToolbox:
+    """An async mapping node that drove two laps of the room."""
     robot = SimRobot()
     node = SimSlamToolbox(robot, SimParams(), node="async")
     for _ in range(2):
@@ -50,8 +47,16 @@ def make_first_map(maps_dir: Path) -> MapStore:
             for _ in range(20):
                 robot.move(0.0, (math.pi / 2) / 2.0, 0.1)
                 node.process_scan()
+    return node
+
+
+def make_first_map(maps_dir: Path) -> MapStore:
+    """A first room map the way the mapper makes it (async node, one lap), installed as the kept graph."""
+    from mapkeeper.components.mapper import save_first_map
+
+    maps_dir.mkdir(parents=True, exist_ok=True)
     store = store_of(maps_dir)
-    first = save_first_map(store, node, started_ns=0)
+    first = save_first_map(store, mapped_node())
     assert first.original and first.installed
     return store
 

@@ -6,8 +6,11 @@ import json
 import signal
 from pathlib import Path
 
-from mapkeeper.components.mapper import preflight
-from tests.components.conftest import store_of, write_spec
+import pytest
+
+from mapkeeper.components.mapper import preflight, save_first_map
+from mapkeeper.store import GuardRefused, guards
+from tests.components.conftest import mapped_node, store_of, write_spec
 from tests.components.simctl import SimProcess, short_dir
 from tests.helpers import build_file_tree, run_cli
 
@@ -95,3 +98,30 @@ def test_a_first_map_session_keeps_the_original_and_installs_the_kept_graph(tmp_
     folder = Path(doc2["folder"])
     assert folder.name.startswith("remap_") and (folder / "room_20260928.posegraph").is_file()
     assert store.kept_version() == kept
+
+
+def test_the_first_map_passes_the_same_guards_as_every_save(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """serialize_map answering 0 without writing is refused by the store's guard, and so is a new guard's case."""
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    store = store_of(maps)
+    node = mapped_node()
+    real = node.serialize_map
+    monkeypatch.setattr(node, "serialize_map", lambda filename: 0)
+    with pytest.raises(GuardRefused) as exc:
+        save_first_map(store, node)
+    assert exc.value.reason == "nothing written" and exc.value.quarantine is not None
+    assert store.kept_version() is None and not list(maps.glob("room_20260928.*")), "nothing kept"
+
+    def one_more_guard(s: guards.StagedSave) -> guards.Refusal | None:
+        return guards.Refusal("test guard", f"refuses the {s.why}") if s.why == "first map" else None
+
+    monkeypatch.setattr(node, "serialize_map", real)
+    monkeypatch.setattr(guards, "GUARDS", (*guards.GUARDS, one_more_guard))
+    with pytest.raises(GuardRefused, match=r"save refused \(test guard\): refuses the first map"):
+        save_first_map(store, node)
+    assert store.kept_version() is None and not list(maps.glob("room_20260928.*"))
+    assert len(list(store.quarantine_dir.iterdir())) == 2
+    monkeypatch.setattr(guards, "GUARDS", guards.GUARDS[:-1])
+    first = save_first_map(store, node)
+    assert first.original and first.installed and store.verify() == []
