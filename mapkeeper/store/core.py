@@ -24,7 +24,7 @@ from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store import identity as _identity
 from mapkeeper.store._fs import HashCache, StoreLock, hash_file, utc_now
 from mapkeeper.store.history import History
-from mapkeeper.store.identity import IdentityMismatch, graph_identity
+from mapkeeper.store.identity import IdentityMismatch
 from mapkeeper.store.images import stage_image
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.txn import GuardRefused, SaveTransaction
@@ -357,9 +357,8 @@ class MapStore:
                         "or copy it back from a backup",
                         path=p,
                     )
-            ident = graph_identity(name, hash_file(src[self.graph_names[0]])[0])
             yaml_src = self.root / f"{name}.yaml"
-            txn = self._begin("first map", identity=ident, note=f"installed from {name}")
+            txn = self._begin("first map", origin=name, note=f"installed from {name}")
             with txn:
                 for kept_name, p in src.items():
                     shutil.copyfile(p, txn.folder / kept_name)
@@ -388,8 +387,7 @@ class MapStore:
             raise StoreError(f"expected the mapping's image YAML ({base.name}.yaml) in the remap folder", path=folder)
         with self.writer("mapkeeper commit-remap"):
             previous = self.kept_version()
-            ident = graph_identity(base.name, hash_file(graphs[0])[0])
-            txn = self._begin("remap", identity=ident, note=f"remap from {folder}")
+            txn = self._begin("remap", origin=base.name, note=f"remap from {folder}")
             with txn:
                 shutil.copyfile(graphs[0], txn.folder / self.graph_names[0])
                 shutil.copyfile(data, txn.folder / self.graph_names[1])
