@@ -145,9 +145,8 @@ def test_logs_go_to_the_journal_only_when_journal_stream_says_so(monkeypatch: py
         assert setup_logging() == "stderr"
         monkeypatch.setenv("JOURNAL_STREAM", "8:12345")
         assert setup_logging() == "journal"
-        from systemd.journal import JournalHandler
-
-        assert isinstance(root.handlers[0], JournalHandler)
+        handler = type(root.handlers[0])
+        assert (handler.__module__, handler.__name__) == ("systemd.journal", "JournalHandler")
         logging.getLogger("mapkeeper.test").info("journal.send silently does nothing without journald")
     finally:
         for h in list(root.handlers):
