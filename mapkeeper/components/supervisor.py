@@ -34,6 +34,32 @@ from typing import TYPE_CHECKING, Literal
 
 from mapkeeper.components.backend import Pose
 
+# The records live in .messages; they are re-exported here, so callers may import them from either.
+from mapkeeper.components.messages import (
+    Action,
+    Boot,
+    CheckGraph,
+    DriverState,
+    Event,
+    GraphResult,
+    LoadGraph,
+    Log,
+    MapMessage,
+    ModeResult,
+    PoseEstimate,
+    PoseLost,
+    PublishStatus,
+    Ready,
+    RememberPose,
+    Save,
+    SaveResult,
+    SaveWhy,
+    SetMode,
+    Shutdown,
+    Stopped,
+    Tick,
+)
+
 if TYPE_CHECKING:
     from mapkeeper.schema.models import RobotSpec
 
@@ -63,7 +89,6 @@ __all__ = [
     "Tick",
 ]
 
-SaveWhy = Literal["after a drive", "periodic"]
 _STILL_M = 1e-3
 _STILL_RAD = 1e-3
 """Pose changes below these are numerical noise of a standing robot, not driving."""
@@ -105,171 +130,6 @@ class Policy:
             periodic_save_s=float(k.periodic_save_s),
         )
 
-
-# ----------------------------------------------------------------------------------------------- events
-
-
-@dataclass(frozen=True)
-class Boot:
-    """The process started: where the robot believes it stands and whether a kept graph exists."""
-
-    now: float
-    start_pose: Pose
-    start_source: str
-    kept_graph: str
-    """The kept graph's base path (no extension), as deserialize_map takes it."""
-
-
-@dataclass(frozen=True)
-class PoseEstimate:
-    """slam_toolbox's pose for one processed scan, with the scan's fit score (0..1)."""
-
-    now: float
-    pose: Pose
-    fit: float
-
-
-@dataclass(frozen=True)
-class PoseLost:
-    """Something outside the fit score says the pose is not to be trusted (e.g. a localizer failure)."""
-
-    now: float
-    reason: str
-
-
-@dataclass(frozen=True)
-class DriverState:
-    """The base driver's state: wheels enabled, and its plugged-in belief (a voltage step)."""
-
-    now: float
-    enabled: bool
-    plugged: bool
-
-
-@dataclass(frozen=True)
-class Tick:
-    """A timer tick (about once a second): standing time, periodic saves, retries, status."""
-
-    now: float
-
-
-@dataclass(frozen=True)
-class MapMessage:
-    """/map arrived (every map_update_interval, changed or not). Deliberately carries nothing."""
-
-    now: float
-
-
-@dataclass(frozen=True)
-class ModeResult:
-    """The answer to a :class:`SetMode`."""
-
-    now: float
-    localization: bool
-    ok: bool
-    error: str = ""
-
-
-@dataclass(frozen=True)
-class GraphResult:
-    """The answer to :class:`LoadGraph` / :class:`CheckGraph`: the running graph's node count."""
-
-    now: float
-    ok: bool
-    nodes: int | None = None
-    error: str = ""
-
-
-@dataclass(frozen=True)
-class SaveResult:
-    """The answer to a :class:`Save`: ``ok`` only when the store committed a verified version."""
-
-    now: float
-    why: SaveWhy
-    ok: bool
-    detail: str = ""
-
-
-@dataclass(frozen=True)
-class Shutdown:
-    """SIGTERM/SIGINT: stop starting things, leave slam_toolbox in localization, flush the pose."""
-
-    now: float
-
-
-Event = (
-    Boot | PoseEstimate | PoseLost | DriverState | Tick | MapMessage | ModeResult | GraphResult | SaveResult | Shutdown
-)
-
-# ---------------------------------------------------------------------------------------------- actions
-
-
-@dataclass(frozen=True)
-class SetMode:
-    """Call set_localization_mode(localization)."""
-
-    localization: bool
-
-
-@dataclass(frozen=True)
-class LoadGraph:
-    """deserialize_map(filename, LOCALIZE_AT_POSE, pose), then report the running graph's size."""
-
-    filename: str
-    pose: Pose
-
-
-@dataclass(frozen=True)
-class CheckGraph:
-    """Report the running graph's size (seed order: the node loaded the graph itself)."""
-
-
-@dataclass(frozen=True)
-class Save:
-    """Save through the store's transaction: serialize_map + save_map + commit with the motion since the
-    last save (the growth guards weigh the graph's growth against it)."""
-
-    why: SaveWhy
-    driven_m: float
-    turned_rad: float
-
-
-@dataclass(frozen=True)
-class RememberPose:
-    """Write last_pose.json (atomically)."""
-
-    pose: Pose
-    fit: float
-    now: float
-
-
-@dataclass(frozen=True)
-class PublishStatus:
-    """Publish the status record (and STATUS= to systemd when ``summary`` changed)."""
-
-    record: dict[str, object]
-    summary: str
-
-
-@dataclass(frozen=True)
-class Ready:
-    """READY=1: the first mode call succeeded."""
-
-
-@dataclass(frozen=True)
-class Log:
-    """A decision worth a journal line."""
-
-    level: Literal["info", "warning", "error"]
-    message: str
-
-
-@dataclass(frozen=True)
-class Stopped:
-    """Shutdown finished: the runner may exit."""
-
-
-Action = SetMode | LoadGraph | CheckGraph | Save | RememberPose | PublishStatus | Ready | Log | Stopped
 
 # ----------------------------------------------------------------------------------------------- core
 
