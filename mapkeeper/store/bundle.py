@@ -186,8 +186,18 @@ def import_bundle(
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: bool) -> ImportResult:
-    _unpack(bundle, work)
+@dataclass(frozen=True)
+class _Bundle:
+    """An unpacked bundle whose every checksum matched: its versions, kept stamp and extra files."""
+
+    work: Path
+    versions: list[Version]
+    kept_stamp: str
+    extras: dict[str, FileEntry]
+
+
+def _read_index(bundle: Path, work: Path) -> tuple[str, dict[str, FileEntry]]:
+    """The kept stamp and the extras' entries of the bundle index; StoreError when it is unusable."""
     try:
         index = json.loads((work / BUNDLE_INDEX).read_text(encoding="utf-8"))
         if index.get("format") != BUNDLE_FORMAT:
@@ -196,8 +206,12 @@ def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: 
         extras = {str(n): FileEntry(str(e["sha256"]), int(e["size"])) for n, e in dict(index["extras"]).items()}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise StoreError(f"bundle index {BUNDLE_INDEX} missing or wrong: {exc}", path=bundle) from None
+    return kept_stamp, extras
 
-    # Phase 1: check everything, touch nothing.
+
+def _checked(bundle: Path, work: Path) -> _Bundle:
+    """Phase 1: check everything in the unpacked bundle, touch nothing; StoreError listing the problems."""
+    kept_stamp, extras = _read_index(bundle, work)
     versions: list[Version] = []
     problems: list[str] = []
     hist = work / HISTORY
@@ -215,22 +229,18 @@ def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: 
             problems.append(f"{EXTRAS}/{name}: missing")
         elif hash_file(p) != (entry.sha256, entry.size):
             problems.append(f"{EXTRAS}/{name}: corrupt: checksum differs from the bundle index")
-    by_stamp = {v.stamp: v for v in versions}
-    if kept_stamp not in by_stamp:
+    if kept_stamp not in {v.stamp for v in versions}:
         problems.append(f"the bundle's kept version {kept_stamp} is not in it")
     if problems:
         raise StoreError("refusing the bundle, nothing was changed: " + "; ".join(problems[:8]), path=bundle)
-    current = store.kept_version()
-    if current is not None and not replace:
-        raise StoreError(
-            f"the store already keeps {current.stamp} ({current.identity}); pass --replace to make the "
-            f"bundle's {kept_stamp} the kept map (the current one stays in history)",
-            path=store.root,
-        )
-    added: list[str] = []
+    return _Bundle(work, versions, kept_stamp, extras)
+
+
+def _plan(store: MapStore, b: _Bundle) -> tuple[list[str], dict[str, str]]:
+    """Which of the bundle's versions the store has already (skipped), and which need a new stamp (renamed)."""
     skipped: list[str] = []
     renamed: dict[str, str] = {}
-    for v in versions:
+    for v in b.versions:
         mine = store.history_dir / v.stamp
         if mine.exists():
             try:
@@ -244,9 +254,45 @@ def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: 
                 renamed[v.stamp] = f"{v.stamp}_i{n}"
                 continue
             skipped.append(v.stamp)
-    kept_stamp = renamed.get(kept_stamp, kept_stamp)
+    return skipped, renamed
+
+
+def _add_version(store: MapStore, v: Version, d: Path, stamp: str, bundle: Path) -> None:
+    """Link one checked version's files into objects/ (reusing identical ones) and move it into history."""
+    for name, entry in v.files.items():
+        f = d / name
+        obj = store.objects / entry.sha256
+        if obj.exists():
+            if f.samefile(obj):  # already linked (tar stored it as a hard link to an earlier copy)
+                continue
+            tmp = d / f".{name}.tmp"
+            tmp.hardlink_to(obj)
+            tmp.replace(f)
+        else:
+            f.chmod(0o444)
+            obj.hardlink_to(f)
+    (d / MANIFEST).chmod(0o444)
+    if stamp != v.stamp:
+        note = f"{v.note}; imported as {stamp} (was {v.stamp} in {bundle.name})".lstrip("; ")
+        dataclasses.replace(v, stamp=stamp, note=note).write_manifest(d)
+    fsync_dir(d)
+    d.rename(store.history_dir / stamp)
+
+
+def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: bool) -> ImportResult:
+    _unpack(bundle, work)
+    b = _checked(bundle, work)
+    current = store.kept_version()
+    if current is not None and not replace:
+        raise StoreError(
+            f"the store already keeps {current.stamp} ({current.identity}); pass --replace to make the "
+            f"bundle's {b.kept_stamp} the kept map (the current one stays in history)",
+            path=store.root,
+        )
+    skipped, renamed = _plan(store, b)
+    kept_stamp = renamed.get(b.kept_stamp, b.kept_stamp)
     conflicts = [
-        n for n, e in extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
+        n for n, e in b.extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
     ]
     if conflicts and not replace:
         raise StoreError(
@@ -256,51 +302,39 @@ def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: 
         )
 
     # Phase 2: apply. Versions first (content-addressed), then the kept pointer, then the folder's files.
-    for v in versions:
-        if v.stamp in skipped:
-            continue
-        d = hist / v.stamp
-        for name, entry in v.files.items():
-            f = d / name
-            obj = store.objects / entry.sha256
-            if obj.exists():
-                if f.samefile(obj):  # already linked (tar stored it as a hard link to an earlier copy)
-                    continue
-                tmp = d / f".{name}.tmp"
-                tmp.hardlink_to(obj)
-                tmp.replace(f)
-            else:
-                f.chmod(0o444)
-                obj.hardlink_to(f)
-        (d / MANIFEST).chmod(0o444)
-        stamp = renamed.get(v.stamp, v.stamp)
-        if stamp != v.stamp:
-            note = f"{v.note}; imported as {stamp} (was {v.stamp} in {bundle.name})".lstrip("; ")
-            dataclasses.replace(v, stamp=stamp, note=note).write_manifest(d)
-        fsync_dir(d)
-        d.rename(store.history_dir / stamp)
-        added.append(stamp)
+    added: list[str] = []
+    for v in b.versions:
+        if v.stamp not in skipped:
+            stamp = renamed.get(v.stamp, v.stamp)
+            _add_version(store, v, work / HISTORY / v.stamp, stamp, bundle)
+            added.append(stamp)
     fsync_dir(store.objects)
     fsync_dir(store.history_dir)
-    top = max(store.versions(), key=lambda x: x.seq)
-    source = read_manifest(store.history_dir / kept_stamp)
-    if current is None and top.stamp == kept_stamp:
-        w.point_current(kept_stamp)
-        kept = read_manifest(store.history_dir / kept_stamp, kept=True)
-        w.sync_links(kept)
-        w.rotate()
-    else:
-        files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
-        kept, _ = w.commit_version(
-            files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
-        )
+    kept = _keep(store, w, kept_stamp, first=current is None, bundle=bundle)
     stamp = utc_now().strftime("%Y%m%d_%H%M%S")
-    for name in extras:
+    for name in b.extras:
         dest = store.root / name
-        src = work / EXTRAS / name
         if dest.is_file():
             if name not in conflicts:
                 continue
             w.keep_aside(dest, f"import_{stamp}")
-        replace_atomically(src, dest)
-    return ImportResult(kept, added, skipped, sorted(extras))
+        replace_atomically(work / EXTRAS / name, dest)
+    return ImportResult(kept, added, skipped, sorted(b.extras))
+
+
+def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bundle: Path) -> Version:
+    """Make the bundle's kept version the store's: point at it when it is the newest of an empty store,
+    else commit it as a new version (nothing in the store is lost)."""
+    top = max(store.versions(), key=lambda x: x.seq)
+    if first and top.stamp == kept_stamp:
+        w.point_current(kept_stamp)
+        kept = read_manifest(store.history_dir / kept_stamp, kept=True)
+        w.sync_links(kept)
+        w.rotate()
+        return kept
+    source = read_manifest(store.history_dir / kept_stamp)
+    files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
+    kept, _ = w.commit_version(
+        files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
+    )
+    return kept
