@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import math
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from mapkeeper.schema import slam_2_6_10
+from mapkeeper.schema.slam_records import Param, SlamLine
 
 if TYPE_CHECKING:
     from mapkeeper.schema.models import RobotSpec, SlamOverride
@@ -48,7 +49,7 @@ _PI = math.pi
 
 BOUNDS: dict[str, tuple[float, float, str]] = {
     "resolution": (0.01, 0.5, "a grid cell finer than 1 cm or coarser than 50 cm is no use to Nav2"),
-    "scan_queue_size": (1.0, 100.0, "the tf MessageFilter queue"),
+    "scan_queue_size": (1, 100, "the tf MessageFilter queue"),
     "throttle_scans": (1, 100, "process every Nth scan"),
     "position_covariance_scale": (0.001, 1000.0, "scales the published pose covariance"),
     "yaw_covariance_scale": (0.001, 1000.0, "scales the published pose covariance"),
@@ -117,26 +118,16 @@ MAX_RANGE_SLACK_M = 1.0
 MAX_RANGE_SLACK_RATIO = 1.25
 
 
-class Param(NamedTuple):
-    """One declared parameter of a slam_toolbox release."""
-
-    name: str
-    type: Literal["string", "double", "int", "bool", "double_array"]
-    default: str
-    kind: Literal["node", "lifelong", "state"]
-    notes: str
-
-
 class VersionTable(NamedTuple):
     """The declared parameters and the stock online-async file of one release."""
 
     version: str
     params: dict[str, Param]
-    stock: tuple[tuple[Any, ...], ...]
+    stock: tuple[SlamLine, ...]
 
     def stock_values(self) -> dict[str, Any]:
         """Parameter -> value as the stock mapper_params_online_async.yaml sets it."""
-        return {e[1]: e[2] for e in self.stock if e[0] == "param"}
+        return {e.name: e.value for e in self.stock if e.kind == "param"}
 
 
 _CACHE: dict[str, VersionTable] = {}
@@ -146,8 +137,7 @@ def table(version: str) -> VersionTable:
     """The table of slam_toolbox ``version`` (KeyError for a release mapkeeper has no table of)."""
     if version not in _CACHE:
         mod = _TABLES[version]
-        params = {name: Param(name, row[0], row[1], row[2], row[3]) for name, row in mod.PARAMETERS.items()}
-        _CACHE[version] = VersionTable(version, params, mod.STOCK)
+        _CACHE[version] = VersionTable(version, mod.PARAMETERS, mod.STOCK)
     return _CACHE[version]
 
 
@@ -157,16 +147,6 @@ class Finding(NamedTuple):
     field: str
     message: str
     warning: bool = False
-
-
-class SlamLine(NamedTuple):
-    """One line of the body of the generated slam.yaml."""
-
-    kind: Literal["blank", "comment", "param"]
-    text: str = ""
-    name: str = ""
-    value: Any = None
-    comment: str = ""
 
 
 class Change(NamedTuple):
@@ -511,18 +491,16 @@ def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
     parameters: dict[str, Any] = {}
     changes: list[Change] = []
     for entry in tbl.stock:
-        if entry[0] == "blank":
-            lines.append(SlamLine("blank"))
-        elif entry[0] == "comment":
-            lines.append(SlamLine("comment", text=entry[1]))
-        else:
-            name, stock_value, comment = entry[1], entry[2], entry[3]
-            value = final.get(name, stock_value)
-            if name in reasons and value != stock_value:
-                comment = f"# {robot}: {reasons[name]}"
-                changes.append(Change(name, stock_value, value, reasons[name]))
-            lines.append(SlamLine("param", name=name, value=value, comment=comment))
-            parameters[name] = value
+        if entry.kind != "param":
+            lines.append(entry)
+            continue
+        name, stock_value, comment = entry.name, entry.value, entry.comment
+        value = final.get(name, stock_value)
+        if name in reasons and value != stock_value:
+            comment = f"# {robot}: {reasons[name]}"
+            changes.append(Change(name, stock_value, value, reasons[name]))
+        lines.append(entry._replace(value=value, comment=comment))
+        parameters[name] = value
     extra = [n for n in final if n not in parameters]
     if extra:
         lines.append(SlamLine("blank"))

@@ -142,7 +142,7 @@ def import_slam_yaml(path: Path, version: str = "2.6.10") -> ImportResult:
     params = _parameters(data, Path(path))
     tbl = table(version)
     stock = tbl.stock_values()
-    stock_comments = {e[1]: e[3].lstrip("#").strip() for e in tbl.stock if e[0] == "param"}
+    stock_comments = {e.name: e.comment.lstrip("#").strip() for e in tbl.stock if e.kind == "param"}
     comments = _comments(text)
     result = ImportResult(source=str(path), version=version)
     default_reason = f"imported from {Path(path).name}"

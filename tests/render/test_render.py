@@ -15,8 +15,8 @@ import pytest
 import yaml
 
 from mapkeeper import __version__
-from mapkeeper.errors import RenderError
-from mapkeeper.render import MANIFEST, environment, render, render_generator, write_tree
+from mapkeeper.errors import RenderError, SpecError
+from mapkeeper.render import MANIFEST, context, environment, render, render_generator, write_tree
 from mapkeeper.schema import LoadedSpec
 from tests.helpers import REPO, run_cli
 
@@ -86,6 +86,31 @@ def test_every_yaml_parses(seed_files: dict[str, str]) -> None:
     }
     assert "local_costmap" not in keepout
     assert yaml.safe_load(seed_files["config/slam.yaml"])["slam_toolbox"]["ros__parameters"]
+
+
+def test_int_and_double_overrides_render_as_slam_toolbox_declares_them(
+    spec_with: Callable[[dict[str, Any]], LoadedSpec],
+) -> None:
+    """scan_queue_size is an int member (include/slam_toolbox/slam_toolbox_common.hpp:148): 5 stays `5`; a double
+    given as an integer is written `1.0`, since rclcpp refuses an integer for a double parameter at start."""
+    loaded = spec_with(
+        {
+            "slam": {
+                "overrides": {
+                    "scan_queue_size": {"value": 5, "reason": "slow tf"},
+                    "minimum_travel_distance": {"value": 1, "reason": "big rooms"},
+                }
+            }
+        }
+    )
+    text = render_generator("slam_yaml", context(loaded))["config/slam.yaml"]
+    assert "    scan_queue_size: 5 # rosorin: slow tf\n" in text
+    assert "    minimum_travel_distance: 1.0 # rosorin: big rooms\n" in text
+    params = yaml.safe_load(text)["slam_toolbox"]["ros__parameters"]
+    assert type(params["scan_queue_size"]) is int
+    assert type(params["minimum_travel_distance"]) is float
+    with pytest.raises(SpecError, match=r"scan_queue_size.value: declared as an integer, got a float 5.0"):
+        spec_with({"slam": {"overrides": {"scan_queue_size": {"value": 5.0, "reason": "slow tf"}}}})
 
 
 def test_render_is_deterministic_across_processes_and_folders(tmp_path: Path) -> None:

@@ -82,7 +82,7 @@ def test_int_array_for_a_double_array_becomes_floats() -> None:
         ("throttle_scans", 1.0, "declared as an integer, got a float"),
         ("throttle_scans", True, "declared as an integer, got a bool"),
         ("use_scan_matching", "yes", "declared as a bool"),
-        ("scan_queue_size", "1e-3", "write it with a decimal point"),
+        ("correlation_search_space_resolution", "1e-3", "write it with a decimal point"),
     ],
 )
 def test_wrong_types_are_errors(name: str, value: Any, why: str) -> None:
