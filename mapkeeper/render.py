@@ -135,17 +135,18 @@ def yaml_value(value: Any) -> str:
 
 # A plain scalar that starts with a letter, '_' or '/' cannot be read as a number or a date; of YAML 1.1's
 # other implicit types only these words remain (ROS's parser, libyaml-based, reads them as bools/null too).
-_PLAIN = re.compile(r"^[A-Za-z_/][A-Za-z0-9_/.:~-]*$")
+_PLAIN = re.compile(r"[A-Za-z_/][A-Za-z0-9_/.:~-]*")
 _RESERVED = frozenset({"y", "n", "yes", "no", "on", "off", "true", "false", "null"})
 
 
-_SINGLE_QUOTABLE = re.compile(r"^[\x20-\x7e\xa0-\ud7ff\ue000-\ufffd]*$")
+# Matched with fullmatch: `$` would also match before a final newline, and '\n' single-quoted reads back as ' '.
+_SINGLE_QUOTABLE = re.compile(r"[\x20-\x7e\xa0-\ud7ff\ue000-\ufffd]*")
 
 
 def _yaml_str(value: str) -> str:
-    if _PLAIN.match(value) and not value.endswith(":") and value.lower() not in _RESERVED:
+    if _PLAIN.fullmatch(value) and not value.endswith(":") and value.lower() not in _RESERVED:
         return value
-    if _SINGLE_QUOTABLE.match(value):
+    if _SINGLE_QUOTABLE.fullmatch(value):
         return "'" + value.replace("'", "''") + "'"
     # newlines and control characters: YAML's double-quoted style with escapes, as PyYAML writes it
     import yaml

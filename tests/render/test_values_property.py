@@ -5,7 +5,7 @@ from __future__ import annotations
 import ast
 
 import yaml
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from mapkeeper.render import py_literal, yaml_value
@@ -14,6 +14,9 @@ _floats = st.floats(allow_nan=False, allow_infinity=False)
 _scalars = st.one_of(st.booleans(), st.integers(min_value=-(2**62), max_value=2**62), _floats, st.text(max_size=30))
 
 
+@example("\n")
+@example("a\n")
+@example("/home/u\n")
 @given(_scalars)
 def test_yaml_value_reads_back_identically(value: object) -> None:
     back = yaml.safe_load(f"k: {yaml_value(value)}")["k"]
