@@ -27,7 +27,6 @@ from typing import TYPE_CHECKING, Any
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
-from mapkeeper.schema.slam import ResolvedSlam, resolve_slam
 
 if TYPE_CHECKING:
     import jinja2
@@ -241,12 +240,10 @@ def environment() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------------- context
 
 
-def context(loaded: LoadedSpec, resolved: ResolvedSlam | None = None) -> dict[str, Any]:
-    """Every value the templates print, computed once from the spec."""
+def context(loaded: LoadedSpec) -> dict[str, Any]:
+    """Every value the templates print, computed once from the spec (its slam set was resolved by the loader)."""
     spec = loaded.spec
-    slam = resolved if resolved is not None else resolve_slam(spec)
-    if slam.errors:  # load_spec already refused such a spec; a caller that built one by hand gets told
-        raise RenderError("; ".join(f"{f.field}: {f.message}" for f in slam.errors))
+    slam = spec.resolved_slam
     robot = spec.robot
     maps = spec.maps
     services = spec.services

@@ -89,24 +89,22 @@ class SimParams:
 
     @classmethod
     def from_spec(cls, spec: RobotSpec) -> SimParams:
-        """Parameters as the spec's slam.yaml would set them: the override's value, else the derived value
-        (max_laser_range from lidar.range_max, as the spec's slam table derives it), else the stock one."""
+        """Parameters as the spec's slam.yaml sets them: the spec's resolved slam parameter set (overrides,
+        values derived from the lidar, stock values), resolved once by the loader."""
+        slam = spec.resolved_slam
 
-        def value(name: str, default: float) -> float:
-            o = spec.slam.overrides.get(name)
-            if o is not None and isinstance(o.value, int | float) and not isinstance(o.value, bool):
-                return float(o.value)
-            return default
+        def value(name: str) -> float:
+            return float(slam.value(name))
 
         return cls(
-            max_laser_range=value("max_laser_range", float(spec.lidar.range_max)),
-            resolution=value("resolution", 0.05),
-            minimum_travel_distance=value("minimum_travel_distance", 0.5),
-            minimum_travel_heading=value("minimum_travel_heading", 0.5),
-            correlation_search_space_dimension=value("correlation_search_space_dimension", 0.5),
-            correlation_search_space_resolution=value("correlation_search_space_resolution", 0.01),
-            loop_search_space_dimension=value("loop_search_space_dimension", 8.0),
-            loop_search_space_resolution=value("loop_search_space_resolution", 0.05),
+            max_laser_range=value("max_laser_range"),
+            resolution=value("resolution"),
+            minimum_travel_distance=value("minimum_travel_distance"),
+            minimum_travel_heading=value("minimum_travel_heading"),
+            correlation_search_space_dimension=value("correlation_search_space_dimension"),
+            correlation_search_space_resolution=value("correlation_search_space_resolution"),
+            loop_search_space_dimension=value("loop_search_space_dimension"),
+            loop_search_space_resolution=value("loop_search_space_resolution"),
         )
 
     def grid_bytes(self) -> int:

@@ -1,8 +1,9 @@
-"""Load a robot spec file: YAML with line numbers -> validated :class:`RobotSpec`.
+"""Load a robot spec file: YAML with line numbers -> validated :class:`RobotSpec`, slam resolved once.
 
-This is the one boundary where pydantic's ValidationError becomes a
-:class:`~mapkeeper.errors.SpecError` whose lines read
-``specs/rosorin.yaml:14: slam.overrides.max_laser_range: <why>``.
+This is the one boundary where pydantic's ValidationError and the slam rules' findings
+become a :class:`~mapkeeper.errors.SpecError` whose lines read
+``specs/rosorin.yaml:14: slam.overrides.max_laser_range: <why>``. The spec it returns
+carries its resolved slam parameter set (``spec.resolved_slam``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import yaml
 from pydantic import ValidationError
 
 from mapkeeper.errors import SpecError
-from mapkeeper.schema.models import RobotSpec, RuleErrors
+from mapkeeper.schema.models import RobotSpec
+from mapkeeper.schema.resolve import resolve_slam
 
 __all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
 
@@ -143,46 +145,51 @@ def _clean_loc(loc: tuple[Any, ...]) -> Loc:
     return tuple(out)
 
 
-def _expand(exc: ValidationError) -> list[tuple[Loc, str, str]]:
-    """(location, message, type) per problem; a RuleErrors is split into its own located items."""
-    out: list[tuple[Loc, str, str]] = []
+def _expand(exc: ValidationError) -> list[tuple[Loc, str]]:
+    """(location, message) per problem pydantic found."""
+    out: list[tuple[Loc, str]] = []
     for err in exc.errors(include_url=False):
-        cause = (err.get("ctx") or {}).get("error")
-        base = _clean_loc(tuple(err["loc"]))
-        if isinstance(cause, RuleErrors):
-            for dotted, message in cause.items:
-                parts = tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
-                out.append(((*base, *parts), message, "rule"))
-            continue
-        out.append((base, str(err["msg"]).removeprefix("Value error, "), str(err["type"])))
+        loc = _clean_loc(tuple(err["loc"]))
+        if err["type"] == "extra_forbidden":
+            out.append((loc, "unknown key (not part of the spec; check the spelling)"))
+        else:
+            out.append((loc, str(err["msg"]).removeprefix("Value error, ")))
     return out
+
+
+def _loc(dotted: str) -> Loc:
+    return tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
+
+
+def _spec_error(path: Path, found: list[tuple[Loc, str]], lines: dict[Loc, int]) -> SpecError:
+    """One SpecError listing every problem as ``file:line: field: why`` (duplicates dropped)."""
+    problems: list[str] = []
+    first_line: int | None = None
+    for loc, msg in found:
+        line = _line_for(lines, loc)
+        item = Located(_dotted(loc), msg, line).format(path)
+        if item in problems:
+            continue
+        problems.append(item)
+        if first_line is None:
+            first_line = line
+    summary = problems[0] if len(problems) == 1 else f"{path}: {len(problems)} problems\n  " + "\n  ".join(problems)
+    return SpecError(summary, problems=problems, line=first_line)
 
 
 def parse_spec(text: str, path: Path) -> LoadedSpec:
     """Parse and validate spec ``text`` read from ``path``; raise SpecError listing every problem."""
     data, lines = _compose(text, path)
-    warnings: list[tuple[str, str]] = []
     try:
-        spec = RobotSpec.model_validate(data, context={"warnings": warnings, "lines": lines})
+        spec = RobotSpec.model_validate(data)
     except ValidationError as exc:
-        problems: list[str] = []
-        first_line: int | None = None
-        seen: set[str] = set()
-        for loc, raw_msg, err_type in _expand(exc):
-            line = _line_for(lines, loc)
-            msg = "unknown key (not part of the spec; check the spelling)" if err_type == "extra_forbidden" else raw_msg
-            item = Located(_dotted(loc), msg, line).format(path)
-            if item in seen:
-                continue
-            seen.add(item)
-            problems.append(item)
-            if first_line is None:
-                first_line = line
-        summary = problems[0] if len(problems) == 1 else f"{path}: {len(problems)} problems\n  " + "\n  ".join(problems)
-        raise SpecError(summary, problems=problems, line=first_line) from None
-    located = [Located(f, m, _line_for(lines, tuple(f.split(".")))) for f, m in warnings]
+        raise _spec_error(path, _expand(exc), lines) from None
+    resolved = resolve_slam(spec)
+    if resolved.errors:
+        raise _spec_error(path, [(_loc(f.field), f.message) for f in resolved.errors], lines)
+    warnings = [Located(f.field, f.message, _line_for(lines, _loc(f.field))) for f in resolved.findings if f.warning]
     digest = _sha256(text.encode("utf-8")).hexdigest()
-    return LoadedSpec(spec=spec, path=path, sha256=digest, warnings=located, lines=lines)
+    return LoadedSpec(spec=spec.with_resolved_slam(resolved), path=path, sha256=digest, warnings=warnings, lines=lines)
 
 
 def load_spec(path: Path | str) -> LoadedSpec:

@@ -4,14 +4,17 @@ Every model forbids unknown keys (a typo must not silently fall back to a
 default on a robot). Cross-field rules are small ``_check_*`` validators whose
 messages say why the rule exists, usually a trap from the seed's field report
 or from FIELD_NOTES.md. Rules that the seed's own robot breaks on purpose are
-warnings, collected through the validation context (see :mod:`.loader`).
+warnings. The slam section's rules need the slam_toolbox table: the loader applies
+them after these models validate (:mod:`.resolve`) and hands the resolved parameter
+set to the spec, which carries it as :attr:`RobotSpec.resolved_slam`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from mapkeeper.schema._types import (
     AbsPath,
@@ -25,6 +28,7 @@ from mapkeeper.schema._types import (
     TopicName,
     UnitName,
 )
+from mapkeeper.schema.slam import ResolvedSlam
 
 __all__ = [
     "Frames",
@@ -38,32 +42,15 @@ __all__ = [
     "ParamValue",
     "RobotInfo",
     "RobotSpec",
-    "RuleErrors",
     "SaveAfterDrive",
     "Services",
     "Slam",
     "SlamOverride",
     "Topics",
-    "add_warning",
 ]
 
 ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
 """A value a ROS parameter may take in YAML (checked against the declared type by the slam table)."""
-
-
-def add_warning(info: ValidationInfo, field: str, message: str) -> None:
-    """Record a non-fatal finding; the loader turns it into ``file:line: field: message``."""
-    ctx = info.context
-    if isinstance(ctx, dict) and isinstance(ctx.get("warnings"), list):
-        ctx["warnings"].append((field, message))
-
-
-class RuleErrors(ValueError):
-    """Errors found by a cross-section rule, each with its own dotted field (the loader gives each its line)."""
-
-    def __init__(self, items: list[tuple[str, str]]) -> None:
-        self.items = items
-        super().__init__("; ".join(f"{f}: {m}" for f, m in items))
 
 
 class _Model(BaseModel):
@@ -367,14 +354,30 @@ class RobotSpec(_Model):
             raise ValueError("a robot spec is a YAML mapping with robot, lidar, frames, slam, maps, ... sections")
         return data
 
-    @model_validator(mode="after")
-    def _check_slam(self, info: ValidationInfo) -> RobotSpec:
-        from mapkeeper.schema.slam import resolve_slam
+    _slam: ResolvedSlam | None = PrivateAttr(default=None)
 
-        resolved = resolve_slam(self)
-        for f in resolved.findings:
-            if f.warning:
-                add_warning(info, f.field, f.message)
-        if resolved.errors:
-            raise RuleErrors([(f.field, f.message) for f in resolved.errors])
-        return self
+    @property
+    def resolved_slam(self) -> ResolvedSlam:
+        """The slam_toolbox parameter set of this robot, resolved once by the loader (stock values, values
+        derived from frames/lidar, overrides): what slam.yaml says and the nodes run with."""
+        if self._slam is None:
+            raise RuntimeError("this RobotSpec was not loaded through mapkeeper.schema.load_spec/parse_spec")
+        return self._slam
+
+    def with_resolved_slam(self, resolved: ResolvedSlam) -> RobotSpec:
+        """This spec carrying ``resolved`` (the loader's last step)."""
+        copy = super().model_copy()
+        copy._slam = resolved
+        return copy
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> RobotSpec:
+        """A copy; one that changes a section the slam parameters derive from no longer carries them
+        (a stale parameter set would be worse than none: load the changed spec instead)."""
+        copy = super().model_copy(update=update, deep=deep)
+        if update and _SLAM_INPUTS & set(update):
+            copy._slam = None
+        return copy
+
+
+_SLAM_INPUTS = frozenset({"robot", "lidar", "frames", "slam"})
+"""The sections :func:`mapkeeper.schema.resolve.resolve_slam` reads."""

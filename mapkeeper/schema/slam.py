@@ -1,9 +1,11 @@
-"""slam_toolbox knowledge: the version tables, sane bounds, and the spec's slam section resolved.
+"""slam_toolbox knowledge: the version tables, sane bounds, value checks, and the resolved parameter set.
 
-The stock parameter set of the chosen slam_toolbox release is the base; the
-spec's overrides and the values derived from the rest of the spec (frames,
-lidar) are applied to it here, once, for the validator and the generator alike.
-Every rule's message says why, most of them from FIELD_NOTES.md:
+The stock parameter set of the chosen slam_toolbox release is the base; :mod:`.resolve`
+applies the spec's overrides and the values derived from the rest of the spec (frames,
+lidar) to it once, when the spec is loaded, into a :class:`ResolvedSlam` that the
+spec carries (``RobotSpec.resolved_slam``) for render, the simulator and the bag checks.
+This module knows nothing of the spec's models. Every rule's message says why, most of
+them from FIELD_NOTES.md:
 
 - types are static in slam_toolbox: a value of another type kills the node at
   start, so ints given for doubles are written as floats and everything else
@@ -17,13 +19,10 @@ from __future__ import annotations
 
 import math
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
-from mapkeeper.schema import slam_2_6_10
+import mapkeeper.schema.slam_2_6_10 as table_2_6_10
 from mapkeeper.schema.slam_records import Param, SlamLine
-
-if TYPE_CHECKING:
-    from mapkeeper.schema.models import RobotSpec, SlamOverride
 
 __all__ = [
     "BOUNDS",
@@ -39,11 +38,10 @@ __all__ = [
     "VersionTable",
     "check_declared",
     "check_value",
-    "resolve_slam",
     "table",
 ]
 
-_TABLES: dict[str, ModuleType] = {"2.6.10": slam_2_6_10}
+_TABLES: dict[str, ModuleType] = {"2.6.10": table_2_6_10}
 
 _PI = math.pi
 
@@ -111,8 +109,6 @@ DERIVED: dict[str, str] = {
 }
 """Parameters whose value comes from the rest of the spec, and where from."""
 
-_LAUNCH_ONLY = ("map_file_name", "map_start_pose", "map_start_at_dock")
-
 MAX_RANGE_SLACK_M = 1.0
 """max_laser_range may sit this far above lidar.range_max (and no more than MAX_RANGE_SLACK_RATIO times it)."""
 MAX_RANGE_SLACK_RATIO = 1.25
@@ -172,6 +168,22 @@ class ResolvedSlam(NamedTuple):
     def errors(self) -> list[Finding]:
         """The findings that make the spec invalid."""
         return [f for f in self.findings if not f.warning]
+
+    def value(self, name: str) -> Any:
+        """What the node runs ``name`` with: the rendered slam.yaml's value, else the code default
+        (None for a parameter declared without one)."""
+        if name in self.parameters:
+            return self.parameters[name]
+        return table(self.version).params[name].code_default
+
+    def to_json(self) -> dict[str, Any]:
+        """The parameter set as a JSON-able document (slam.yaml's values, the kept-map node's extras, changes)."""
+        return {
+            "version": self.version,
+            "parameters": dict(self.parameters),
+            "kept_map_parameters": dict(self.kept_map_parameters),
+            "changes": [c._asdict() for c in self.changes],
+        }
 
 
 def _type_name(v: Any) -> str:
@@ -255,266 +267,3 @@ def check_declared(name: str, tbl: VersionTable) -> str | None:
     if p.kind == "lifelong":
         return f"{name} is read only by the lifelong node, which the apt package does not install"
     return None
-
-
-def _derived_values(spec: RobotSpec) -> dict[str, Any]:
-    return {
-        "base_frame": spec.frames.base,
-        "odom_frame": spec.frames.odom,
-        "map_frame": spec.frames.map,
-        "scan_topic": spec.lidar.scan_topic,
-        "min_laser_range": float(spec.lidar.range_min),
-        "max_laser_range": float(spec.lidar.range_max),
-    }
-
-
-def _check_derived(name: str, value: Any, spec: RobotSpec) -> str | None:
-    source = DERIVED[name]
-    derived = _derived_values(spec)[name]
-    lidar = spec.lidar
-    if name == "min_laser_range":
-        if value < lidar.range_min:
-            return (
-                f"{value} is below lidar.range_min {lidar.range_min}: readings nearer than that are the robot's "
-                "own body (self-returns) and would be mapped as walls"
-            )
-        if value >= lidar.range_max:
-            return f"{value} is not below lidar.range_max {lidar.range_max}: nothing would be left to map"
-        return None
-    if name == "max_laser_range":
-        limit = min(lidar.range_max + MAX_RANGE_SLACK_M, lidar.range_max * MAX_RANGE_SLACK_RATIO)
-        if value < lidar.range_max:
-            return (
-                f"{value} is below lidar.range_max {lidar.range_max}: readings the lidar really delivers would "
-                "be dropped (lower lidar.range_max if the far readings are not trustworthy)"
-            )
-        if value > limit:
-            return (
-                f"{value} is far above lidar.range_max {lidar.range_max} (limit {limit:.2f}): max_laser_range also "
-                "sizes the correlation grid stored in the .posegraph (about 3.2 MB at 8 m, 16 MB at 20 m)"
-            )
-        return None
-    if value != derived:
-        what = "frame" if name.endswith("_frame") else "topic"
-        return (
-            f"{value!r} differs from {source} {derived!r}: slam_toolbox would use a {what} the rest of the spec "
-            f"does not know; change {source} instead (or give only a reason)"
-        )
-    return None
-
-
-# Read by the ROS-level scan filter (shouldProcessScan), which map_and_localization skips (parameters.csv).
-_SKIPPED_BY_MAP_AND_LOCALIZATION = ("throttle_scans", "minimum_time_interval")
-
-
-def _node_findings(spec: RobotSpec, final: dict[str, Any], stock: dict[str, Any]) -> list[Finding]:
-    """Warnings about what the chosen nodes and start order really do with the settings (FIELD_NOTES.md)."""
-    out: list[Finding] = []
-    slam = spec.slam
-    if slam.start_order == "seed":
-        out.append(
-            Finding(
-                "slam.start_order",
-                "seed: the node loads the kept graph at launch at the remembered start pose, and the first scan "
-                "after loading becomes a permanent node near that pose before any supervisor call (search "
-                "window +-0.25 m, +-20 deg); a wrong start pose spoils the graph (doubled walls). 'safe' starts "
-                "without the graph and deserializes it after set_localization_mode(true)",
-                warning=True,
-            )
-        )
-    if slam.kept_map_node == "localization_slam_toolbox_node":
-        out.append(
-            Finding(
-                "slam.kept_map_node",
-                "localization_slam_toolbox_node has no set_localization_mode: it never maps, so the kept graph "
-                "never grows and the supervisor cannot switch it; map_and_localization_slam_toolbox_node can",
-                warning=True,
-            )
-        )
-    if slam.kept_map_node == "map_and_localization_slam_toolbox_node":
-        for name in _SKIPPED_BY_MAP_AND_LOCALIZATION:
-            if name in slam.overrides and name in final and final[name] != stock.get(name):
-                out.append(
-                    Finding(
-                        f"slam.overrides.{name}",
-                        f"map_and_localization_slam_toolbox_node skips the scan filter that reads {name}: it "
-                        "changes only the mapping node (slam.launch.py, exploration)",
-                        warning=True,
-                    )
-                )
-    return out
-
-
-def resolve_slam(spec: RobotSpec) -> ResolvedSlam:
-    """Apply the stock table, derived values and overrides; collect every finding (never raises)."""
-    tbl = table(spec.slam.version)
-    robot = spec.robot.name
-    stock = tbl.stock_values()
-    derived = _derived_values(spec)
-    findings: list[Finding] = []
-    final: dict[str, Any] = {}
-    reasons: dict[str, str] = {}
-
-    for name, value in derived.items():
-        checked, why = check_value(tbl.params[name], value)
-        if why is not None:
-            findings.append(Finding(DERIVED[name], f"as slam_toolbox's {name}: {why}"))
-            continue
-        final[name] = checked
-        if checked != stock.get(name):
-            reasons[name] = f"= {DERIVED[name]}"
-
-    overrides: dict[str, SlamOverride] = spec.slam.overrides
-    for name, ov in overrides.items():
-        where = f"slam.overrides.{name}"
-        problem = check_declared(name, tbl)
-        if problem is not None:
-            findings.append(Finding(where, problem))
-            continue
-        if name in _LAUNCH_ONLY:
-            findings.append(
-                Finding(
-                    where,
-                    f"{name} in slam.yaml would also reach the mapping node (slam.launch.py); the navigation "
-                    "launch sets the kept graph and start pose from slam.start_order",
-                )
-            )
-            continue
-        if ov.value is None:
-            if name not in DERIVED:
-                findings.append(
-                    Finding(
-                        f"{where}.value",
-                        f"a value is required: only derived parameters ({', '.join(DERIVED)}) may give just a reason",
-                    )
-                )
-                continue
-            reasons[name] = ov.reason
-            continue
-        value, why = check_value(tbl.params[name], ov.value)
-        if why is not None:
-            findings.append(Finding(f"{where}.value", why))
-            continue
-        if name == "mode" and value == "localization":
-            findings.append(
-                Finding(
-                    f"{where}.value",
-                    "mode: localization does not select localization in slam_toolbox 2.6.10 (only the Ceres solver "
-                    "reads it); in slam.yaml it would also reach the mapping node. The supervisor calls "
-                    "set_localization_mode; put it in kept_map_parameters if you want the solver setting",
-                )
-            )
-            continue
-        if name in DERIVED:
-            why = _check_derived(name, value, spec)
-            if why is not None:
-                findings.append(Finding(f"{where}.value", why))
-                continue
-        if name not in DERIVED and name in stock and value == stock[name]:
-            findings.append(
-                Finding(where, f"{value!r} equals the stock value: this override changes nothing", warning=True)
-            )
-            continue
-        final[name] = value
-        reasons[name] = ov.reason
-
-    kept: dict[str, Any] = {}
-    for name, ov in spec.slam.kept_map_parameters.items():
-        where = f"slam.kept_map_parameters.{name}"
-        problem = check_declared(name, tbl)
-        if problem is not None:
-            findings.append(Finding(where, problem))
-            continue
-        if name in ("map_file_name", "map_start_pose"):
-            findings.append(
-                Finding(
-                    where,
-                    f"{name} is written by the navigation launch from slam.start_order (seed: kept graph + start "
-                    "pose from last_pose.json; safe: neither) and may not be set here",
-                )
-            )
-            continue
-        if name in DERIVED:
-            findings.append(Finding(where, f"{name} is derived from {DERIVED[name]}; set it there"))
-            continue
-        if ov.value is None:
-            findings.append(Finding(f"{where}.value", "a value is required for a kept-map parameter"))
-            continue
-        value, why = check_value(tbl.params[name], ov.value)
-        if why is not None:
-            findings.append(Finding(f"{where}.value", why))
-            continue
-        if name == "mode" and value == "localization":
-            findings.append(
-                Finding(
-                    where,
-                    "mode: localization only changes the Ceres solver (faster node removal, about twice the "
-                    "memory); map_and_localization still starts in mapping, and the supervisor still calls "
-                    "set_localization_mode(true) before anything else",
-                    warning=True,
-                )
-            )
-        if name == "map_start_at_dock":
-            if spec.slam.kept_map_node == "localization_slam_toolbox_node":
-                findings.append(
-                    Finding(
-                        where,
-                        "map_start_at_dock is not supported by localization_slam_toolbox_node in 2.6.10: it logs "
-                        "a warning and starts at (0, 0, 0) of the map; use map_and_localization_slam_toolbox_node",
-                    )
-                )
-                continue
-            if spec.slam.start_order == "safe":
-                findings.append(
-                    Finding(
-                        where,
-                        "map_start_at_dock is ignored without map_file_name, which start_order safe never passes "
-                        "(the supervisor deserializes the kept graph at the start pose)",
-                    )
-                )
-                continue
-        kept[name] = value
-
-    findings.extend(_node_findings(spec, final, stock))
-
-    if final.get("enable_interactive_mode", stock.get("enable_interactive_mode")) is True:
-        findings.append(
-            Finding(
-                "slam.overrides.enable_interactive_mode",
-                "enable_interactive_mode is true (the stock value): it keeps every scan in RAM for RViz; set it "
-                "false on a robot",
-                warning=True,
-            )
-        )
-
-    lines: list[SlamLine] = []
-    parameters: dict[str, Any] = {}
-    changes: list[Change] = []
-    for entry in tbl.stock:
-        if entry.kind != "param":
-            lines.append(entry)
-            continue
-        name, stock_value, comment = entry.name, entry.value, entry.comment
-        value = final.get(name, stock_value)
-        if name in reasons and value != stock_value:
-            comment = f"# {robot}: {reasons[name]}"
-            changes.append(Change(name, stock_value, value, reasons[name]))
-        lines.append(entry._replace(value=value, comment=comment))
-        parameters[name] = value
-    extra = [n for n in final if n not in parameters]
-    if extra:
-        lines.append(SlamLine("blank"))
-        lines.append(SlamLine("comment", text=f"# {robot}: parameters the stock file does not set"))
-        for name in extra:
-            reason = reasons.get(name, f"= {DERIVED.get(name, 'spec')}")
-            lines.append(SlamLine("param", name=name, value=final[name], comment=f"# {robot}: {reason}"))
-            parameters[name] = final[name]
-            changes.append(Change(name, None, final[name], reason))
-    return ResolvedSlam(
-        version=tbl.version,
-        lines=tuple(lines),
-        parameters=parameters,
-        kept_map_parameters=kept,
-        changes=tuple(changes),
-        findings=tuple(findings),
-    )

@@ -239,11 +239,14 @@ def test_the_scan_fit_confirms_the_right_pose_only(tmp_path: Path) -> None:
 def test_params_come_from_the_spec_like_slam_yaml() -> None:
     from mapkeeper.schema import load_spec
     from tests.helpers import REPO
+    from tests.schema.patching import load_patched
 
     loaded = load_spec(REPO / "specs" / "rosorin.yaml")
     p = SimParams.from_spec(loaded.spec)
     assert (p.max_laser_range, p.minimum_travel_distance, p.minimum_travel_heading) == (8.0, 0.2, 0.3)
-    overrides = dict(loaded.spec.slam.overrides)
-    del overrides["max_laser_range"]
-    spec = loaded.spec.model_copy(update={"slam": loaded.spec.slam.model_copy(update={"overrides": overrides})})
-    assert SimParams.from_spec(spec).max_laser_range == 7.94, "derived from lidar.range_max"
+    without = load_patched({"slam": {"overrides": {"max_laser_range": None}}})
+    assert SimParams.from_spec(without.spec).max_laser_range == 7.94, "derived from lidar.range_max"
+    # a copy with other slam settings no longer carries the loaded parameter set (it would be stale)
+    stale = loaded.spec.model_copy(update={"slam": without.spec.slam})
+    with pytest.raises(RuntimeError, match="not loaded through"):
+        SimParams.from_spec(stale)

@@ -77,3 +77,46 @@ def test_rules_say_why(old: str, new: str, field: str, why: str) -> None:
     msg = str(exc.value)
     assert f": {field}" in msg
     assert why in msg
+
+
+def test_the_loaded_spec_carries_its_slam_parameters_resolved_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The loader resolves the slam section once; render (and the simulator, the bag checks) read that set."""
+    import mapkeeper.schema.loader as loader_module
+    from mapkeeper.render import render
+    from mapkeeper.schema import RobotSpec
+    from mapkeeper.schema.resolve import resolve_slam
+    from mapkeeper.schema.slam import ResolvedSlam
+
+    calls: list[RobotSpec] = []
+
+    def counting(spec: RobotSpec) -> ResolvedSlam:
+        calls.append(spec)
+        return resolve_slam(spec)
+
+    monkeypatch.setattr(loader_module, "resolve_slam", counting)
+    loaded = load_spec(REPO / "specs" / "rosorin.yaml")
+    files = render(loaded.with_maps_dir(tmp_path))
+    assert len(calls) == 1
+    slam = loaded.spec.resolved_slam
+    assert slam.parameters["max_laser_range"] == 8.0  # the override
+    assert slam.parameters["min_laser_range"] == 0.12  # derived from lidar.range_min
+    assert slam.value("transform_publish_period") == 0.02  # the stock file's
+    assert slam.value("map_start_pose") is None  # declared without a default
+    assert "    max_laser_range: 8.0 # rosorin: COIN-D6 max ~7.94 m (hardware.md)\n" in files["config/slam.yaml"]
+    # the resolved spec dumps to JSON as it is (the slam set beside it), with every default applied
+    import json
+
+    doc = json.loads(json.dumps({"spec": loaded.spec.model_dump(mode="json"), "slam": slam.to_json()}))
+    assert doc["spec"]["maps"]["kept"] == "room" and doc["slam"]["parameters"]["max_laser_range"] == 8.0
+
+
+def test_a_changed_copy_does_not_carry_a_stale_parameter_set() -> None:
+    loaded = load_spec(REPO / "specs" / "rosorin.yaml")
+    lidar = loaded.spec.lidar.model_copy(update={"range_max": 20.0})
+    changed = loaded.spec.model_copy(update={"lidar": lidar})
+    with pytest.raises(RuntimeError, match="not loaded through"):
+        _ = changed.resolved_slam
+    elsewhere = loaded.spec.model_copy(update={"maps": loaded.spec.maps})
+    assert elsewhere.resolved_slam is loaded.spec.resolved_slam

@@ -9,7 +9,7 @@ import pytest
 
 from mapkeeper.errors import SpecError
 from mapkeeper.schema import parse_spec
-from mapkeeper.schema.slam import check_value, resolve_slam, table
+from mapkeeper.schema.slam import check_value, table
 from tests.helpers import REPO
 from tests.schema.patching import load_patched
 
@@ -36,7 +36,7 @@ def _error(patch: dict[str, Any]) -> str:
 
 def test_seed_spec_resolves_to_the_six_changes() -> None:
     loaded = load_patched({})
-    resolved = resolve_slam(loaded.spec)
+    resolved = loaded.spec.resolved_slam
     assert [c.name for c in resolved.changes] == [
         "base_frame",
         "min_laser_range",
@@ -52,14 +52,14 @@ def test_seed_spec_resolves_to_the_six_changes() -> None:
 
 def test_int_for_a_double_becomes_a_float() -> None:
     loaded = load_patched(_override("minimum_travel_distance", 1))
-    value = resolve_slam(loaded.spec).parameters["minimum_travel_distance"]
+    value = loaded.spec.resolved_slam.parameters["minimum_travel_distance"]
     assert value == 1.0
     assert type(value) is float
 
 
 def test_int_for_a_double_in_kept_map_parameters_becomes_a_float() -> None:
     loaded = load_patched(_kept("transform_timeout", 1))
-    value = resolve_slam(loaded.spec).kept_map_parameters["transform_timeout"]
+    value = loaded.spec.resolved_slam.kept_map_parameters["transform_timeout"]
     assert type(value) is float
 
 
@@ -149,7 +149,7 @@ def test_max_laser_range_error_names_file_line_and_field() -> None:
 def test_max_laser_range_follows_the_lidar(value: float, ok: bool, why: str) -> None:
     patch = _override("max_laser_range", value)
     if ok:
-        assert resolve_slam(load_patched(patch).spec).parameters["max_laser_range"] == value
+        assert load_patched(patch).spec.resolved_slam.parameters["max_laser_range"] == value
     else:
         assert why in _error(patch)
 
@@ -161,7 +161,7 @@ def test_far_above_is_relative_for_short_lidars() -> None:
 
 def test_derived_values_come_from_the_spec() -> None:
     loaded = load_patched({"lidar": {"range_min": 0.15, "range_max": 11.0}, "slam": {"overrides": None}})
-    resolved = resolve_slam(loaded.spec)
+    resolved = loaded.spec.resolved_slam
     assert resolved.parameters["min_laser_range"] == 0.15
     assert resolved.parameters["max_laser_range"] == 11.0
     assert resolved.parameters["base_frame"] == "base_link"
@@ -182,7 +182,7 @@ def test_base_frame_not_among_the_frames_is_an_error() -> None:
 
 
 def test_a_derived_override_may_give_only_a_reason() -> None:
-    resolved = resolve_slam(load_patched({}).spec)
+    resolved = load_patched({}).spec.resolved_slam
     reasons = {c.name: c.reason for c in resolved.changes}
     assert reasons["base_frame"] == "no base_footprint frame"
 
