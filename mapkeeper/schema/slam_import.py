@@ -37,7 +37,6 @@ from mapkeeper.errors import SpecError
 from mapkeeper.schema.rosparams import (
     PARAMS_KEY,
     RosValue,
-    rcl_scalar,
     read_param_file,
     resolve_node,
     validate_node_fqn,
@@ -189,21 +188,17 @@ def _reason(comment: str, stock_comment: str) -> str:
     return comment.replace("#", "").strip()
 
 
-def _code_default(p: Param) -> Any:
-    """The value slam_toolbox uses when the parameter is not set, typed as declared; None when it has none."""
-    d: Any = p.default
-    if not isinstance(d, str):
-        return d
-    if p.type == "string":
-        return "" if d == '""' else d
-    if d.startswith("("):
-        return None  # described, not a value: "(not set)", "(value of transform_timeout ...)"
-    kind, v = rcl_scalar(d, quoted=False)
-    if p.type == "double" and kind in ("double", "integer"):
-        return float(v)
-    if (p.type, kind) in (("int", "integer"), ("bool", "bool")):
-        return v
-    return None
+def _code_default(p: Param, given: dict[str, RosValue], tbl: VersionTable) -> Any:
+    """What slam_toolbox uses when ``p`` is not set, typed as declared; None when it has no value.
+
+    A default taken from another parameter (``minimum_time_interval`` from ``transform_timeout``) is that
+    parameter's value as the node got it from the file, else its own code default.
+    """
+    if p.default_from:
+        if p.default_from in given:
+            return given[p.default_from].value
+        return tbl.params[p.default_from].code_default
+    return p.code_default
 
 
 def _type_error(p: Param, v: RosValue) -> str | None:
@@ -228,7 +223,7 @@ class _Importer:
         self.r = result
         self.tbl = tbl
         self.stock = tbl.stock_values()
-        self.stock_comments = {e[1]: str(e[3]).lstrip("#").strip() for e in tbl.stock if e[0] == "param"}
+        self.stock_comments = {e.name: e.comment.lstrip("#").strip() for e in tbl.stock if e.kind == "param"}
         self.comments = comments
         self.default_reason = f"imported from {file_name}"
 
@@ -361,15 +356,17 @@ class _Importer:
             if name in given:
                 continue
             p = self.tbl.params[name]
-            cd = _code_default(p)
+            cd = _code_default(p, given, self.tbl)
+            ran = f"the code default {_show(cd)}"
+            if p.default_from:
+                ran = f"{_show(cd)} (its default is {p.default_from}'s value)"
             item: dict[str, Any] = {"name": name, "stock": stock_value, "code_default": cd, "imported": False}
             if name in DERIVED:
                 section, key = DERIVED[name].split(".")
                 if cd is not None:
                     getattr(self.r, section).setdefault(key, cd)
                 item["message"] = (
-                    f"the node ran the code default {_show(cd)}; the fragment's {DERIVED[name]} {_show(cd)} makes "
-                    "mapkeeper write it too"
+                    f"the node ran {ran}; the fragment's {DERIVED[name]} {_show(cd)} makes mapkeeper write it too"
                 )
                 item["imported"] = cd is not None and cd != stock_value
             elif cd is None or cd == stock_value:
@@ -380,12 +377,12 @@ class _Importer:
                     self.r.overrides[name] = {"value": typed, "reason": "not set in the imported file: code default"}
                     item["imported"] = True
                     item["message"] = (
-                        f"the node ran the code default {_show(cd)}, not the stock {_show(stock_value)}; the "
+                        f"the node ran {ran}, not the stock {_show(stock_value)}; the "
                         f"rendered slam.yaml writes every value, so it is imported as an override of {_show(cd)}"
                     )
                 else:
                     item["message"] = (
-                        f"the node ran the code default {_show(cd)}; mapkeeper writes the stock value "
+                        f"the node ran {ran}; mapkeeper writes the stock value "
                         f"{_show(stock_value)} because the code default is refused: {why}"
                     )
             self.r.not_set.append(item)

@@ -20,7 +20,6 @@ from mapkeeper.cli import main
 from mapkeeper.render import render
 from mapkeeper.schema import load_spec
 from mapkeeper.schema.rosparams import RosValue, read_param_file, resolve_node
-from mapkeeper.schema.slam import resolve_slam
 from mapkeeper.schema.slam_import import import_slam_yaml
 from tests.helpers import run_cli, shared_path
 from tests.schema.patching import SEED_SPEC, seed_slam_block, seed_slam_yaml
@@ -97,7 +96,7 @@ def round_trip(
     launch_vars = dict(args[i + 1].split("=", 1) for i, a in enumerate(args) if a == "--var")
     given = node_values(src, node, **launch_vars)
     dropped = {d["name"] for d in doc["dropped"]}
-    kept = resolve_slam(loaded.spec).kept_map_parameters
+    kept = loaded.spec.resolved_slam.kept_map_parameters
     for name, v in given.items():
         if name in dropped:
             continue
@@ -440,3 +439,14 @@ def test_a_rendered_slam_yaml_imports_back_to_the_same_file(tmp_path: Path) -> N
         return text.splitlines()[text.splitlines().index("slam_toolbox:") :]
 
     assert body(again) == body(first)
+
+
+def test_a_default_taken_from_another_parameter_follows_the_file(tmp_path: Path) -> None:
+    # minimum_time_interval defaults to transform_timeout's value (slam_toolbox_common.cpp:176-179)
+    src = _bad(tmp_path, "    transform_timeout: 0.3\n")
+    r = import_slam_yaml(src)
+    [item] = [m for m in r.not_set if m["name"] == "minimum_time_interval"]
+    assert "the node ran 0.3 (its default is transform_timeout's value), not the stock 0.5" in item["message"]
+    assert r.overrides["minimum_time_interval"]["value"] == 0.3
+    src = _bad(tmp_path, "    transform_timeout: 0.5\n")
+    assert "minimum_time_interval" not in import_slam_yaml(src).overrides  # 0.5 is also the stock value
