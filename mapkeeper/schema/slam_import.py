@@ -178,7 +178,8 @@ def _comments(text: str) -> dict[int, str]:
 def _reason(comment: str, stock_comment: str) -> str:
     """The reason written on a changed line: ``# rosorin: why`` -> ``why``; a bare marker or the stock
     file's own comment left on the line says nothing."""
-    if not comment or comment == stock_comment:
+    comment = " ".join(comment.split())  # a tab in a comment is no character for a rendered file
+    if not comment or comment == " ".join(stock_comment.split()):
         return ""
     m = _ROBOT_PREFIX.match(comment)
     if m:
@@ -388,25 +389,35 @@ class _Importer:
             self.r.not_set.append(item)
 
 
-def _check_spec_types(result: ImportResult) -> None:
-    """The frames and lidar values must pass the spec's own models, or the fragment would not validate."""
-    from pydantic import ValidationError
+def _check_spec_types(result: ImportResult, lines: dict[str, int]) -> None:
+    """The fragment's sections must pass the spec's own models (frame ids, topic names, ranges, reasons,
+    values), or it would not validate; each failure becomes an error on the parameter's line."""
+    from pydantic import BaseModel, ValidationError
 
-    from mapkeeper.schema.models import Frames, Lidar
+    from mapkeeper.schema.models import Frames, Lidar, Slam
 
     by_source = {src: name for name, src in DERIVED.items()}
-    for model, section, extra in ((Frames, "frames", {}), (Lidar, "lidar", {"model": "imported"})):
-        data = getattr(result, section)
+    fragment = result.fragment()
+    checks: tuple[tuple[type[BaseModel], str, dict[str, Any]], ...] = (
+        (Frames, "frames", fragment["frames"]),
+        (Lidar, "lidar", {"model": "imported", **fragment["lidar"]}),
+        (Slam, "slam", fragment["slam"]),
+    )
+    for model, section, data in checks:
         try:
-            model.model_validate({**extra, **data})
+            model.model_validate(data)
         except ValidationError as exc:
             for err in exc.errors(include_url=False):
-                loc = ".".join(str(x) for x in err["loc"])
-                source = f"{section}.{loc}" if loc else section
-                param = by_source.get(source, source)
+                loc = [str(x) for x in err["loc"]]
+                source = ".".join([section, *loc])
+                if section == "slam" and len(loc) >= 2 and loc[0] in ("overrides", "kept_map_parameters"):
+                    param = loc[1]
+                else:
+                    param = by_source.get(source, source)
                 msg = str(err["msg"]).removeprefix("Value error, ")
-                line = next((r["line"] for r in result.routed if r["name"] == param), None)
-                result.errors.append({"line": line, "field": param, "message": f"as the spec's {source}: {msg}"})
+                result.errors.append(
+                    {"line": lines.get(param), "field": param, "message": f"as the spec's {source}: {msg}"}
+                )
 
 
 def import_slam_yaml(
@@ -470,8 +481,8 @@ def import_slam_yaml(
             start[placed[0]] = (placed[1], v)
     imp.start(start)
     imp.not_set(resolved.values)
-    if not any(e["field"] in DERIVED for e in result.errors):
-        _check_spec_types(result)
+    if not result.errors:
+        _check_spec_types(result, {name: v.line for name, v in resolved.values.items()})
     order = {name: i for i, name in enumerate(["map", "odom", "base"])}
     result.frames = dict(sorted(result.frames.items(), key=lambda kv: order.get(kv[0], 9)))
     lorder = {name: i for i, name in enumerate(["scan_topic", "range_min", "range_max"])}
