@@ -35,8 +35,7 @@ MAX_FUNCTION_LINES = 80
 GENERATED_MARK = "DO NOT EDIT: generated"
 
 LONG_MODULES: dict[str, str] = {
-    # module -> owner. Remove the entry with the fix.
-    "mapkeeper/bags/checks.py": "bags engineer (issue 12.6: decoders beside the reader, one check per unit)",
+    # module -> owner. Remove the entry with the fix. (Empty: bags/checks.py was split for issue 12.6.)
 }
 LONG_FUNCTIONS: dict[str, str] = {
     # "module:function" -> owner. Remove the entry with the fix.
