@@ -2,12 +2,19 @@
 
 Models read as ``base: FrameId`` or ``scan_topic: TopicName`` rather than bare
 strings; each alias carries its rule and the reason for it.
+
+Every string of the spec ends up in a rendered file (a unit, a launch file, slam.yaml, a
+script, a comment), so every string type here is built on :data:`Text`, the one rule that
+refuses control characters: systemd reads ``\r`` as a line end and takes what follows as a
+directive of its own (``ExecStartPre=+...``), YAML and Python comments end at any line break,
+and NUL truncates C strings. Patterns are matched whole (``fullmatch``): ``$`` would also
+match before a final newline.
 """
 
 from __future__ import annotations
 
 import re
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import AfterValidator, Field
 
@@ -15,22 +22,55 @@ __all__ = [
     "AbsPath",
     "Bytes",
     "FrameId",
+    "HostName",
     "Meters",
     "MetersPositive",
+    "PackageName",
+    "ParamName",
     "Ratio",
     "SafeName",
     "Seconds",
+    "Text",
     "TopicName",
     "UnitName",
+    "has_control",
+    "refuse_control",
 ]
 
-_SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-_TOPIC = re.compile(r"^/?[A-Za-z_~][A-Za-z0-9_/~{}]*$")
-_FRAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
+_SAFE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+_TOPIC = re.compile(r"/?[A-Za-z_~][A-Za-z0-9_/~{}]*")
+_FRAME = re.compile(r"[A-Za-z_][A-Za-z0-9_/]*")
+_HOST = re.compile(r"[A-Za-z0-9][A-Za-z0-9.-]*")
+_PACKAGE = re.compile(r"[a-z][a-z0-9_]*")
+_PARAM = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+# C0 controls (NUL, TAB, LF, CR, ESC ...), DEL, C1 controls (NEL ...), and the Unicode line and
+# paragraph separators, which YAML 1.1 and str.splitlines() treat as line breaks too.
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def refuse_control(v: str) -> str:
+    """``v`` unchanged, or ValueError naming the first control character in it (the one shared rule)."""
+    m = _CONTROL.search(v)
+    if m is not None:
+        raise ValueError(
+            f"contains the control character {m.group()!r} (U+{ord(m.group()):04X}) at position {m.start()}: "
+            "spec strings are written into units, launch files, slam.yaml and scripts, where it would end "
+            "or break the line (systemd reads \\r as a line end and the rest as a directive of its own)"
+        )
+    return v
+
+
+def has_control(v: str) -> bool:
+    """Whether ``v`` holds a character :func:`refuse_control` refuses (for messages that quote input)."""
+    return _CONTROL.search(v) is not None
+
+
+def _whole(pattern: re.Pattern[str], v: str) -> bool:
+    return pattern.fullmatch(v) is not None
 
 
 def _safe_name(v: str) -> str:
-    if not _SAFE.match(v) or ".." in v:
+    if not _whole(_SAFE, v) or ".." in v:
         raise ValueError(
             f"{v!r} is not safe as a file or unit name: use letters, digits, '_', '-', '.' only "
             "(no path separators, spaces or shell metacharacters)"
@@ -45,7 +85,7 @@ def _unit_name(v: str) -> str:
 
 
 def _topic(v: str) -> str:
-    if not _TOPIC.match(v) or "//" in v or v.endswith("/"):
+    if not _whole(_TOPIC, v) or "//" in v or v.endswith("/"):
         raise ValueError(f"{v!r} is not a valid ROS 2 topic name")
     return v
 
@@ -53,9 +93,25 @@ def _topic(v: str) -> str:
 def _frame(v: str) -> str:
     if v.startswith("/"):
         raise ValueError(f"{v!r}: tf2 frame ids must not start with '/' (tf2 rejects them)")
-    if not _FRAME.match(v):
+    if not _whole(_FRAME, v):
         raise ValueError(f"{v!r} is not a valid frame id")
     return v
+
+
+def _pattern(pattern: re.Pattern[str], what: str) -> AfterValidator:
+    """The check of a whole-string pattern."""
+
+    def check(v: str) -> str:
+        if not _whole(pattern, v):
+            raise ValueError(f"{v!r} is not {what}")
+        return v
+
+    return AfterValidator(check)
+
+
+def _schema(pattern: re.Pattern[str]) -> Any:
+    """The same pattern in the JSON Schema, for editors."""
+    return Field(json_schema_extra={"pattern": f"^{pattern.pattern}$"})
 
 
 def _abs_path(v: str) -> str:
@@ -66,20 +122,36 @@ def _abs_path(v: str) -> str:
     return v
 
 
-SafeName = Annotated[str, AfterValidator(_safe_name)]
+Text = Annotated[str, AfterValidator(refuse_control)]
+"""Free text that is written into rendered files (comments, descriptions): anything but control characters."""
+
+SafeName = Annotated[Text, AfterValidator(_safe_name)]
 """A name used as a file name, unit name or ROS node name: no separators, spaces or metacharacters."""
 
-UnitName = Annotated[str, AfterValidator(_unit_name)]
+UnitName = Annotated[Text, AfterValidator(_unit_name)]
 """A systemd service name, stored without its ``.service`` suffix."""
 
-TopicName = Annotated[str, AfterValidator(_topic)]
+TopicName = Annotated[Text, AfterValidator(_topic)]
 """A ROS 2 topic name."""
 
-FrameId = Annotated[str, AfterValidator(_frame)]
+FrameId = Annotated[Text, AfterValidator(_frame)]
 """A tf2 frame id (no leading slash)."""
 
-AbsPath = Annotated[str, Field(min_length=2), AfterValidator(_abs_path)]
+AbsPath = Annotated[Text, Field(min_length=2), AfterValidator(_abs_path)]
 """An absolute path on the robot, safe to put in units and scripts unquoted."""
+
+HostName = Annotated[
+    Text, Field(min_length=1), _schema(_HOST), _pattern(_HOST, "a host name (letters, digits, '.', '-')")
+]
+"""An inventory host name."""
+
+PackageName = Annotated[
+    Text, _schema(_PACKAGE), _pattern(_PACKAGE, "a ROS package name (REP 144: lowercase letters, digits, '_')")
+]
+"""A ROS package name."""
+
+ParamName = Annotated[Text, _schema(_PARAM), _pattern(_PARAM, "a ROS parameter name (letters, digits, '_')")]
+"""A ROS parameter name (a key of slam.overrides)."""
 
 Meters = Annotated[float, Field(allow_inf_nan=False)]
 """A length or coordinate in metres."""

@@ -16,6 +16,7 @@ import yaml
 from pydantic import ValidationError
 
 from mapkeeper.errors import SpecError
+from mapkeeper.schema._types import has_control
 from mapkeeper.schema.models import RobotSpec
 from mapkeeper.schema.resolve import resolve_slam
 
@@ -131,7 +132,8 @@ def _line_for(lines: dict[Loc, int], loc: Loc) -> int | None:
 
 
 def _dotted(loc: Loc) -> str:
-    return ".".join(str(p) for p in loc)
+    # a key holding a control character is quoted, so that the message stays one line
+    return ".".join(repr(p) if isinstance(p, str) and has_control(p) else str(p) for p in loc)
 
 
 def _clean_loc(loc: tuple[Any, ...]) -> Loc:

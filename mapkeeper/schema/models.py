@@ -20,13 +20,18 @@ from mapkeeper.schema._types import (
     AbsPath,
     Bytes,
     FrameId,
+    HostName,
     Meters,
     MetersPositive,
+    PackageName,
+    ParamName,
     Ratio,
     SafeName,
     Seconds,
+    Text,
     TopicName,
     UnitName,
+    refuse_control,
 )
 from mapkeeper.schema.slam import ResolvedSlam
 
@@ -49,7 +54,7 @@ __all__ = [
     "Topics",
 ]
 
-ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
+ParamValue = bool | int | float | Text | list[float] | list[int] | list[Text]
 """A value a ROS parameter may take in YAML (checked against the declared type by the slam table)."""
 
 
@@ -61,17 +66,12 @@ class RobotInfo(_Model):
     """Who the robot is and where its generated files live on it."""
 
     name: SafeName = Field(description="robot name; used in comments, unit descriptions and file names")
-    host: str = Field(
-        min_length=1,
-        pattern=r"^[A-Za-z0-9][A-Za-z0-9.-]*$",
-        description="inventory host name (Ansible inventory_hostname)",
-    )
+    host: HostName = Field(description="inventory host name (Ansible inventory_hostname)")
     user: SafeName = Field(description="Linux user that runs ROS on the robot")
     home: AbsPath = Field(description="that user's home directory")
     ros_distro: Literal["humble"] = Field("humble", description="ROS 2 distribution on the robot")
     workspace: AbsPath = Field(description="colcon workspace that holds the generated package files")
-    package: str = Field(
-        pattern=r"^[a-z][a-z0-9_]*$",
+    package: PackageName = Field(
         description="ROS package (in the workspace) that installs config/ and launch/ (REP 144 name)",
     )
 
@@ -79,7 +79,7 @@ class RobotInfo(_Model):
 class Lidar(_Model):
     """The lidar as the hardware and its reader really behave."""
 
-    model: str = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
+    model: Text = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
     scan_topic: TopicName = Field("/scan", description="LaserScan topic slam_toolbox subscribes to")
     range_min: Meters = Field(
         ge=0, description="the reader's range_min: readings nearer are the robot's own body (self-returns)"
@@ -116,7 +116,7 @@ class SlamOverride(_Model):
     value: ParamValue | None = Field(
         None, description="new value; omit for a derived parameter to keep the derived value and add a reason"
     )
-    reason: str = Field(min_length=1, pattern=r"^[^\n#]*$", description="why (written as `# <robot>: <reason>`)")
+    reason: Text = Field(min_length=1, pattern=r"^[^#]*$", description="why (written as `# <robot>: <reason>`)")
 
     @field_validator("value", mode="before")
     @classmethod
@@ -126,6 +126,10 @@ class SlamOverride(_Model):
             raise ValueError(f"{v!r}: a parameter list holds numbers or strings only")
         if isinstance(v, dict):
             raise ValueError("a slam_toolbox parameter value is a scalar or a list, not a mapping")
+        # checked here once: inside the union every member would report its own mismatch
+        for s in v if isinstance(v, list) else [v]:
+            if isinstance(s, str):
+                refuse_control(s)
         return v
 
 
@@ -145,10 +149,10 @@ class Slam(_Model):
         "graph at the start pose. seed: map_file_name + map_start_pose at launch (the first scan becomes a "
         "permanent node before any supervisor call)",
     )
-    overrides: dict[str, SlamOverride] = Field(
+    overrides: dict[ParamName, SlamOverride] = Field(
         default_factory=dict, description="parameters changed against the stock set, each with a reason"
     )
-    kept_map_parameters: dict[str, SlamOverride] = Field(
+    kept_map_parameters: dict[ParamName, SlamOverride] = Field(
         default_factory=dict,
         description="extra parameters passed only to the kept-map node in the navigation launch",
     )
