@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.mapfolder import HISTORY, MapFolder
 
 if TYPE_CHECKING:
     import jinja2
@@ -248,6 +249,7 @@ def context(loaded: LoadedSpec) -> dict[str, Any]:
     maps = spec.maps
     services = spec.services
     d = maps.directory
+    folder = MapFolder.from_maps(maps)
     ros_setup = f"/opt/ros/{robot.ros_distro}/setup.bash"
     ws_setup = f"{robot.workspace}/install/setup.bash"
     spec_on_robot = f"{ON_ROBOT['spec_dir']}/{robot.name}.yaml"
@@ -292,15 +294,16 @@ def context(loaded: LoadedSpec) -> dict[str, Any]:
             "changes": slam.changes,
         },
         "maps": maps,
+        "names": folder.to_json(),
         "paths": {
             "maps": d,
             "kept": f"{d}/{maps.kept}",
             "live": f"{d}/{maps.live}",
             "original": f"{d}/{maps.original}",
-            "keepout_mask": f"{d}/{maps.live}_keepout.yaml",
+            "keepout_mask": f"{d}/{folder.keepout_mask_name}",
             "last_pose": f"{d}/{maps.last_pose}",
             "home_pose": f"{d}/{maps.home_pose}",
-            "history": f"{d}/history",
+            "history": f"{d}/{HISTORY}",
             "ros_setup": ros_setup,
             "ws_setup": ws_setup,
             "ros_prefix": ros_prefix,
