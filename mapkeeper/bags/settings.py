@@ -5,24 +5,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from mapkeeper.schema.slam import table
+
 if TYPE_CHECKING:
     from mapkeeper.schema import RobotSpec
 
 __all__ = ["STOCK_TRANSFORM_PUBLISH_PERIOD", "CheckSettings", "transform_publish_period"]
 
-STOCK_TRANSFORM_PUBLISH_PERIOD = 0.02  # slam_toolbox 2.6.10 stock value (50 Hz)
+# the stock mapper_params_online_async.yaml of slam_toolbox 2.6.10 (0.02 s = 50 Hz), from the slam table
+STOCK_TRANSFORM_PUBLISH_PERIOD = float(table("2.6.10").stock_values()["transform_publish_period"])
 
 
 def transform_publish_period(spec: RobotSpec | None) -> float:
-    """slam_toolbox's transform_publish_period for this robot (s): its override, else the stock 0.02.
-
-    The one place that knows where the value comes from, so it can later read the spec's
-    resolved parameter set instead.
-    """
+    """slam_toolbox's transform_publish_period for this robot (s): the spec's resolved slam parameter set
+    (its override, else the stock value), or the stock value without a spec."""
     if spec is not None:
-        override = spec.slam.overrides.get("transform_publish_period")
-        if override is not None and isinstance(override.value, (int, float)) and not isinstance(override.value, bool):
-            return float(override.value)
+        return float(spec.resolved_slam.value("transform_publish_period"))
     return STOCK_TRANSFORM_PUBLISH_PERIOD
 
 
