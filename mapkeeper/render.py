@@ -18,6 +18,7 @@ import json
 import math
 import os
 import re
+import stat
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -455,10 +456,16 @@ def diff_tree(files: Mapping[str, str], folder: Path) -> Drift:
     for rel in sorted(files):
         target = folder / rel
         try:
-            current = target.read_bytes()
+            mode = target.stat().st_mode
         except FileNotFoundError:
             missing.append(rel)
             continue
+        if not stat.S_ISREG(mode):  # a folder, a FIFO (reading it would wait for ever), a device
+            kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
+            note = f"{folder}/{rel}: is {kind}; render writes a file here\n"
+            changed.append(ChangedFile(rel, note, rel in deployed))
+            continue
+        current = target.read_bytes()
         want = files[rel].encode("utf-8")
         if current == want:
             continue

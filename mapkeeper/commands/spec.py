@@ -121,11 +121,13 @@ def _import(args: argparse.Namespace) -> int:
 
 def _schema(args: argparse.Namespace) -> int:
     from mapkeeper import printer
-    from mapkeeper.errors import CheckFailed
+    from mapkeeper.errors import CheckFailed, UsageError
     from mapkeeper.fsutil import atomic_write_text
     from mapkeeper.schema.jsonschema import SCHEMA_PATH, schema_text
 
     target = Path(args.out) if args.out else SCHEMA_PATH
+    if target.is_dir():
+        raise UsageError(f"{target}: is a directory: --out names the schema file to write (e.g. robot.schema.json)")
     text = schema_text()
     if args.check:
         current = target.read_text(encoding="utf-8") if target.exists() else ""

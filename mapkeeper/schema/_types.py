@@ -13,10 +13,11 @@ match before a final newline.
 
 from __future__ import annotations
 
+import posixpath
 import re
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, Field
+from pydantic import AfterValidator, BeforeValidator, Field, Strict
 
 __all__ = [
     "AbsPath",
@@ -30,9 +31,11 @@ __all__ = [
     "Ratio",
     "SafeName",
     "Seconds",
+    "StrictChoice",
     "Text",
     "TopicName",
     "UnitName",
+    "WatchdogSeconds",
     "has_control",
     "refuse_control",
 ]
@@ -119,6 +122,36 @@ def _abs_path(v: str) -> str:
         raise ValueError(f"{v!r} must be an absolute path (systemd units and ROS launch files do not expand ~)")
     if any(c in v for c in " \t\n'\"$`;&|<>*?\\"):
         raise ValueError(f"{v!r} contains spaces or shell metacharacters; unsafe in units and scripts")
+    normal = posixpath.normpath(v)
+    if v.startswith("//") or normal != v:
+        better = "/" + normal.lstrip("/")
+        raise ValueError(
+            f"{v!r} is not a normalised absolute path (no '//', '.', '..' or trailing '/'): the store, the "
+            f"units and the playbooks would disagree about which folder it is; write {better!r}"
+        )
+    return v
+
+
+def _strict_choice(v: Any) -> Any:
+    # A Literal[0, 1] or Literal[4, 8] would take YAML's `true` as 1 and `4.0` as 4.
+    if isinstance(v, bool | float):
+        raise ValueError(f"{v!r} is not an integer: write the number itself")
+    return v
+
+
+WATCHDOG_MIN_S = 1.0
+WATCHDOG_MAX_S = 3600.0
+
+
+def _watchdog(v: float) -> float:
+    if not WATCHDOG_MIN_S <= v <= WATCHDOG_MAX_S:
+        raise ValueError(
+            f"{v!r} is outside [{WATCHDOG_MIN_S:g}, {WATCHDOG_MAX_S:g}] s: WatchdogSec=0 switches the watchdog "
+            "off (the unit is written in milliseconds, so anything below 0.0005 s would be 0), and a value of "
+            "2^64 microseconds or more is one systemd's parse_sec refuses and ignores (off as well); below a "
+            "second the supervisor, kicking at half the interval between slam_toolbox calls, would be killed "
+            "healthy on a busy robot, and above an hour a hung supervisor would go unnoticed for a day of driving"
+        )
     return v
 
 
@@ -153,17 +186,25 @@ PackageName = Annotated[
 ParamName = Annotated[Text, _schema(_PARAM), _pattern(_PARAM, "a ROS parameter name (letters, digits, '_')")]
 """A ROS parameter name (a key of slam.overrides)."""
 
-Meters = Annotated[float, Field(allow_inf_nan=False)]
+# Numbers are strict (Strict()): YAML's `true` is not 1.0 and a quoted "0.5" is not a number; an integer
+# is still accepted where a float is expected.
+Meters = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 """A length or coordinate in metres."""
 
-MetersPositive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+MetersPositive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
 """A strictly positive length in metres."""
 
-Seconds = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Seconds = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
 """A strictly positive duration in seconds."""
 
-Ratio = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+WatchdogSeconds = Annotated[Seconds, AfterValidator(_watchdog)]
+"""A systemd WatchdogSec that really arms the watchdog (see :func:`_watchdog` for the bounds and why)."""
+
+Ratio = Annotated[float, Strict(), Field(ge=0, le=1, allow_inf_nan=False)]
 """A value in [0, 1]."""
 
-Bytes = Annotated[int, Field(ge=0)]
+Bytes = Annotated[int, Strict(), Field(ge=0)]
 """A size in bytes."""
+
+StrictChoice = BeforeValidator(_strict_choice)
+"""For a Literal of integers: refuse booleans and floats that would compare equal to a choice."""

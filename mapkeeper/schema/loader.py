@@ -8,6 +8,8 @@ carries its resolved slam parameter set (``spec.resolved_slam``).
 
 from __future__ import annotations
 
+import os
+import stat
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -20,7 +22,7 @@ from mapkeeper.schema._types import has_control
 from mapkeeper.schema.models import RobotSpec
 from mapkeeper.schema.resolve import resolve_slam
 
-__all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
+__all__ = ["MAX_FILE_BYTES", "LoadedSpec", "Located", "compose_node", "load_spec", "parse_spec", "read_text_file"]
 
 # CPython's own SHA-256: hashlib would first initialise OpenSSL, a noticeable part of `validate`'s start-up.
 try:
@@ -87,15 +89,165 @@ class _LineLoader(yaml.SafeLoader):
 _COMPOSER: Any = getattr(yaml, "CSafeLoader", _LineLoader)
 _CONSTRUCTOR = _LineLoader("")
 
+MAX_FILE_BYTES = 1 << 20
+"""A spec is a few KB, a robot's slam.yaml or Nav2 parameter file some tens of KB."""
+MAX_NODES = 20_000
+"""YAML nodes of a file once its aliases are expanded (the seed spec has about 150)."""
+MAX_DEPTH = 64
+"""Nesting of a file (the spec nests five levels deep)."""
+_MAX_INT_DIGITS = 20  # 2^63 has 19 digits: a longer integer is refused before Python converts it
 
-def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
+_TAG = "tag:yaml.org,2002:"
+_SCALAR_TAGS = {f"{_TAG}{t}" for t in ("str", "int", "float", "bool", "null")}
+_KINDS = {f"{_TAG}int": "an integer", f"{_TAG}float": "a number", f"{_TAG}bool": "a boolean", f"{_TAG}null": "null"}
+_TAG_HINTS = {
+    f"{_TAG}merge": "'<<' merge keys are not supported: write the keys out",
+    f"{_TAG}timestamp": "YAML 1.1 reads this as a date/time: quote it if it is text",
+    f"{_TAG}value": "YAML 1.1 reads a lone '=' as a 'value' key: quote it",
+}
+_KIND = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+)
+
+
+def read_text_file(path: Path, what: str = "spec") -> str:
+    """The UTF-8 text of the regular file ``path``; SpecError (exit 2) for anything else.
+
+    Opened without blocking, then checked on the open file: a FIFO would block the reader until a writer
+    appears (for ever), a device can be endless. Files over :data:`MAX_FILE_BYTES` are refused.
+    """
     try:
-        node = yaml.compose(text, Loader=_COMPOSER)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise SpecError(f"no such {what} file", path=path) from None
+    except OSError as exc:
+        raise SpecError(f"cannot read the {what}: {exc.strerror}", path=path) from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = next((name for test, name in _KIND if test(mode)), "not a regular file")
+            raise SpecError(f"is {kind}, not a regular file: a {what} is read from a file", path=path)
+        data = os.read(fd, MAX_FILE_BYTES + 1)
+        while len(data) <= MAX_FILE_BYTES and (more := os.read(fd, MAX_FILE_BYTES + 1 - len(data))):
+            data += more
+    except OSError as exc:
+        raise SpecError(f"cannot read the {what}: {exc.strerror}", path=path) from None
+    finally:
+        os.close(fd)
+    if len(data) > MAX_FILE_BYTES:
+        raise SpecError(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a {what}", path=path)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})", path=path) from None
+
+
+def compose_node(text: str, path: Path) -> yaml.Node | None:
+    """The YAML node tree of ``text`` (None for an empty document), checked; SpecError with file:line:field.
+
+    The one composition step of every YAML file mapkeeper reads (specs here, a robot's slam.yaml in
+    :mod:`.slam_import`), so both get the same limits and messages: at most :data:`MAX_NODES` nodes
+    with aliases expanded (counted without expanding them: an alias bomb is refused in milliseconds),
+    :data:`MAX_DEPTH` levels, no recursive alias, only text keys, only the plain YAML types (no merge
+    keys, timestamps or custom tags), integers within 64 bits, explicitly typed scalars that parse.
+    """
+    try:
+        node: yaml.Node | None = yaml.compose(text, Loader=_COMPOSER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or str(exc)
         raise SpecError(f"not valid YAML: {problem}", path=path, line=line) from None
+    except RecursionError:
+        raise SpecError(f"not valid YAML: nested deeper than {MAX_DEPTH} levels", path=path) from None
+    if node is not None:
+        _Checker(path).visit(node, (), 0)
+    return node
+
+
+class _Checker:
+    """One pass over a composed node graph; every node is checked once however many aliases name it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.sizes: dict[int, int] = {}
+        self.visiting: set[int] = set()
+
+    def fail(self, node: yaml.Node, loc: Loc, why: str) -> SpecError:
+        item = Located(_dotted(loc), why, node.start_mark.line + 1).format(self.path)
+        return SpecError(item, problems=[item], line=node.start_mark.line + 1)
+
+    def visit(self, node: yaml.Node, loc: Loc, depth: int) -> int:
+        """The size of ``node`` with its aliases expanded."""
+        key = id(node)
+        if key in self.sizes:
+            return self.sizes[key]
+        if key in self.visiting:
+            raise self.fail(node, loc, "an alias names a node that contains it (a recursive YAML structure)")
+        if depth > MAX_DEPTH:
+            raise self.fail(node, loc, f"nested deeper than {MAX_DEPTH} levels")
+        total = 1
+        self.visiting.add(key)
+        if isinstance(node, yaml.MappingNode):
+            self.tag(node, loc, f"{_TAG}map")
+            for key_node, value_node in node.value:
+                child = (*loc, self.key(key_node, loc))
+                total += 1 + self.visit(value_node, child, depth + 1)
+                self.bound(total, node, loc)
+        elif isinstance(node, yaml.SequenceNode):
+            self.tag(node, loc, f"{_TAG}seq")
+            for i, item in enumerate(node.value):
+                total += self.visit(item, (*loc, i), depth + 1)
+                self.bound(total, node, loc)
+        else:
+            self.scalar(node, loc)
+        self.visiting.discard(key)
+        self.sizes[key] = total
+        return total
+
+    def bound(self, total: int, node: yaml.Node, loc: Loc) -> None:
+        if total > MAX_NODES:
+            raise self.fail(
+                node, loc, f"more than {MAX_NODES} YAML nodes once its aliases are expanded (an alias bomb?)"
+            )
+
+    def tag(self, node: yaml.Node, loc: Loc, allowed: str) -> None:
+        if node.tag != allowed:
+            hint = _TAG_HINTS.get(node.tag, "only text, numbers, true/false, null, lists and mappings are read")
+            raise self.fail(node, loc, f"YAML tag {node.tag} is not allowed: {hint}")
+
+    def key(self, node: yaml.Node, loc: Loc) -> str:
+        if not isinstance(node, yaml.ScalarNode):
+            raise self.fail(node, loc, "a mapping key must be text, not a list or a mapping")
+        if node.tag == f"{_TAG}str":
+            return str(node.value)
+        if node.tag in _TAG_HINTS:
+            raise self.fail(node, loc, _TAG_HINTS[node.tag])
+        kind = _KINDS.get(node.tag, node.tag)
+        raise self.fail(node, loc, f"the key {node.value!r} is read as {kind}, not text: keys are text (quote it)")
+
+    def scalar(self, node: yaml.Node, loc: Loc) -> None:
+        if node.tag not in _SCALAR_TAGS:
+            self.tag(node, loc, f"{_TAG}str")
+        if node.tag == f"{_TAG}str":
+            return
+        digits = len(str(node.value).replace("_", "").lstrip("+-"))
+        if node.tag == f"{_TAG}int" and digits > _MAX_INT_DIGITS:
+            raise self.fail(node, loc, f"an integer of {digits} digits: outside the 64 bits of a ROS integer")
+        try:
+            value = _CONSTRUCTOR.construct_object(node, deep=True)
+        except (ValueError, KeyError, OverflowError, yaml.YAMLError):
+            raise self.fail(node, loc, f"{node.value!r} is not {_KINDS[node.tag]}") from None
+        if isinstance(value, int) and not isinstance(value, bool) and not -(2**63) <= value < 2**63:
+            raise self.fail(node, loc, f"{value} is outside the 64 bits of a ROS integer")
+
+
+def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
+    node = compose_node(text, path)
     lines: dict[Loc, int] = {}
     if node is None:
         return None, lines
@@ -103,11 +255,12 @@ def _compose(text: str, path: Path) -> tuple[Any, dict[Loc, int]]:
 
 
 def _build(node: yaml.Node, loc: Loc, lines: dict[Loc, int], path: Path) -> Any:
+    """Python values from a node tree that :func:`compose_node` checked (keys are text, tags plain)."""
     lines.setdefault(loc, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
-        out: dict[Any, Any] = {}
+        out: dict[str, Any] = {}
         for key_node, value_node in node.value:
-            key = _CONSTRUCTOR.construct_object(key_node, deep=True)
+            key = str(key_node.value)
             if key in out:
                 raise SpecError(
                     f"duplicate key {key!r}: YAML keeps only the last one, so the first is silently lost",
@@ -197,10 +350,4 @@ def parse_spec(text: str, path: Path) -> LoadedSpec:
 def load_spec(path: Path | str) -> LoadedSpec:
     """Read and validate the spec at ``path`` (SpecError on a missing file, bad YAML or invalid values)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SpecError("no such spec file", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f"cannot read spec: {exc}", path=p) from None
-    return parse_spec(text, p)
+    return parse_spec(read_text_file(p, "spec"), p)

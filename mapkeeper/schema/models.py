@@ -12,7 +12,7 @@ set to the spec, which carries it as :attr:`RobotSpec.resolved_slam`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
@@ -28,9 +28,11 @@ from mapkeeper.schema._types import (
     Ratio,
     SafeName,
     Seconds,
+    StrictChoice,
     Text,
     TopicName,
     UnitName,
+    WatchdogSeconds,
     refuse_control,
 )
 from mapkeeper.schema.slam import ResolvedSlam
@@ -59,7 +61,9 @@ ParamValue = bool | int | float | Text | list[float] | list[int] | list[Text]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True, defer_build=True)
+    # strict: no coercion between YAML's types (`history: true` is not 1, `enabled: 1` not true, "10" not 10);
+    # an integer still counts where a float is expected.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, validate_default=True, defer_build=True)
 
 
 class RobotInfo(_Model):
@@ -190,7 +194,7 @@ class KeepoutMaskYaml(_Model):
     """Values written into the mask's map_server YAML."""
 
     mode: Literal["scale", "trinary", "raw"] = Field("scale", description="map_server mode of the mask")
-    negate: Literal[0, 1] = Field(0, description="0: black = occupied = keepout")
+    negate: Annotated[Literal[0, 1], StrictChoice] = Field(0, description="0: black = occupied = keepout")
     occupied_thresh: Ratio = Field(0.65)
     free_thresh: Ratio = Field(0.25)
 
@@ -208,13 +212,16 @@ class Keepout(_Model):
     """The room's keepout mask: how it is made and where Nav2 applies it."""
 
     enabled: bool = Field(True, description="serve the mask and add the filter when the mask file exists")
-    home: tuple[Meters, Meters] = Field(description="flood-fill seed point in the map frame (home)")
+    # strict=False only so that a YAML list becomes the tuple; the two numbers stay strict (Meters)
+    home: tuple[Meters, Meters] = Field(strict=False, description="flood-fill seed point in the map frame (home)")
     free_rule: Literal["pixel", "nav2"] = Field(
         "pixel",
         description="pixel: image value >= free_min is free (the seed); nav2: free under the map's YAML",
     )
     free_min: int = Field(250, ge=1, le=255, description="pixel value from which a cell counts as free")
-    connectivity: Literal[4, 8] = Field(4, description="flood-fill neighbourhood (the seed used 4)")
+    connectivity: Annotated[Literal[4, 8], StrictChoice] = Field(
+        4, description="flood-fill neighbourhood (the seed used 4)"
+    )
     mask: KeepoutMaskYaml = Field(default_factory=KeepoutMaskYaml)
     costmaps: list[Literal["global_costmap", "local_costmap"]] = Field(
         default_factory=lambda: list[Literal["global_costmap", "local_costmap"]](["global_costmap"]),
@@ -310,7 +317,7 @@ class Services(_Model):
     navigation: UnitName = Field(description="always-on navigation (slam_toolbox on the kept graph + Nav2)")
     exploration: UnitName = Field(description="exploration / remap runs")
     supervisor: UnitName = Field(description="mapkeeper supervise")
-    watchdog_s: Seconds = Field(30.0, description="WatchdogSec of the supervisor unit")
+    watchdog_s: WatchdogSeconds = Field(30.0, description="WatchdogSec of the supervisor unit")
     supervisor_backend: Literal["ros2", "sim"] = Field(
         "ros2",
         description="ros2: talk to slam_toolbox over rclpy (robots); sim: the slam_toolbox 2.6.10 simulator "
@@ -340,7 +347,7 @@ class Topics(_Model):
 class RobotSpec(_Model):
     """One robot: the single source of truth for every file mapkeeper renders and every rule it enforces."""
 
-    spec_version: Literal[1] = Field(1, description="version of this spec format")
+    spec_version: Annotated[Literal[1], StrictChoice] = Field(1, description="version of this spec format")
     robot: RobotInfo
     lidar: Lidar
     frames: Frames

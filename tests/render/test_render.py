@@ -226,6 +226,27 @@ def test_diff_of_a_missing_folder_is_a_usage_error(tmp_path: Path) -> None:
     assert "not a directory" in r.err
 
 
+def test_diff_reports_a_folder_or_a_fifo_where_a_file_belongs(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert run_cli("render", "specs/rosorin.yaml", "--out", out).code == 0
+    (out / "config" / "slam.yaml").unlink()
+    (out / "config" / "slam.yaml").mkdir()
+    (out / "config" / "keepout.yaml").unlink()
+    os.mkfifo(out / "config" / "keepout.yaml")  # reading it would wait for a writer for ever
+    r = run_cli("diff", "specs/rosorin.yaml", out, timeout=30)
+    assert r.code == 1, r.err
+    assert f"{out}/config/slam.yaml: is a directory; render writes a file here" in r.out
+    assert f"{out}/config/keepout.yaml: is not a regular file; render writes a file here" in r.out
+    assert "Traceback" not in r.err
+
+
+def test_schema_out_a_folder_is_a_usage_error(tmp_path: Path) -> None:
+    for args in (("schema", "--out", tmp_path), ("schema", "--check", "--out", tmp_path)):
+        r = run_cli(*args)
+        assert r.code == 2, r.err
+        assert f"{tmp_path}: is a directory" in r.err and "Traceback" not in r.err
+
+
 @pytest.mark.parametrize("command", ["validate", "render", "diff", "import", "schema"])
 def test_help_is_clear(command: str) -> None:
     r = run_cli(command, "--help")
