@@ -202,14 +202,10 @@ def _resolve_overrides(spec: RobotSpec, tbl: VersionTable, out: _Resolution) -> 
 def _kept_problem(name: str, value: Any, spec: RobotSpec) -> Finding | None:
     """A finding about a kept-map parameter whose value is typed as declared (a warning or an error)."""
     where = f"slam.kept_map_parameters.{name}"
-    if name == "mode" and value == "localization":
-        return Finding(
-            where,
-            "mode: localization only changes the Ceres solver (faster node removal, about twice the "
-            "memory); map_and_localization still starts in mapping, and the supervisor still calls "
-            "set_localization_mode(true) before anything else",
-            warning=True,
-        )
+    # `mode: localization` here is no trap and gets no warning (the seed's robot sets it on purpose): it
+    # reaches only the kept-map node, whose Ceres solver then enables fast node removal
+    # (solvers/ceres_solver.cpp:42, 143-145); the supervisor still calls set_localization_mode(true)
+    # first. In slam.overrides it would reach the mapping node too, which _override_problem refuses.
     if name == "map_start_at_dock":
         if spec.slam.kept_map_node == "localization_slam_toolbox_node":
             return Finding(

@@ -170,7 +170,18 @@ def test_render_json_lists_the_files(tmp_path: Path) -> None:
     assert r.code == 0, r.err
     doc = json.loads(r.out)
     assert sorted(doc["files"]) == RENDERED
-    assert any("only changes the Ceres solver" in w for w in doc["warnings"])
+    assert doc["warnings"] == []
+
+
+def test_the_bundled_spec_is_clean_on_every_spec_command(tmp_path: Path, seed_loaded: LoadedSpec) -> None:
+    """A newcomer's first commands on specs/rosorin.yaml print their result and not a single warning."""
+    out = tmp_path / "out"
+    for args in (("validate", "specs/rosorin.yaml"), ("render", "specs/rosorin.yaml", "--out", out)):
+        r = run_cli(*args)
+        assert (r.code, r.err) == (0, ""), args
+    r = run_cli("diff", "specs/rosorin.yaml", out)
+    assert (r.code, r.err) == (0, "")
+    assert r.out.strip().endswith(f"up to date with specs/rosorin.yaml (spec {seed_loaded.short_hash})")
 
 
 def test_diff_reports_hand_edits_missing_and_stale_files(

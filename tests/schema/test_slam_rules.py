@@ -196,12 +196,13 @@ def test_mode_localization_in_overrides_is_an_error() -> None:
     assert "does not select localization" in msg
 
 
-def test_mode_localization_in_kept_map_parameters_is_a_warning_with_line() -> None:
+def test_the_bundled_example_spec_is_clean() -> None:
+    """specs/rosorin.yaml (the seed's robot, values as the seed has them) loads without a single warning:
+    its kept-map `mode: localization` only changes the Ceres solver (solvers/ceres_solver.cpp:143-145),
+    which is what the seed wants; nothing a newcomer has to act on."""
     loaded = parse_spec(SEED, Path("specs/rosorin.yaml"))
-    [w] = [w for w in loaded.warnings if w.field == "slam.kept_map_parameters.mode"]
-    assert w.line == SEED.splitlines().index("    mode:") + 1
-    assert "only changes the Ceres solver" in w.message
-    assert "set_localization_mode" in w.message
+    assert loaded.warnings == []
+    assert loaded.spec.resolved_slam.kept_map_parameters == {"mode": "localization"}
 
 
 def test_map_start_at_dock_with_the_localization_node_is_an_error() -> None:
