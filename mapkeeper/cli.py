@@ -61,6 +61,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         code = handler(args)
+        sys.stdout.flush()  # a reader that went away shows here, not as a traceback at exit
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        return _quiet_exit_on_closed_stdout()
     except MapkeeperError as exc:
         sys.stderr.write(f"error: {exc}\n")
         if os.environ.get("MAPKEEPER_DEBUG"):
@@ -69,3 +74,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     return int(code or 0)
+
+
+# --- stdout closed by its reader (`mapkeeper bag check BAG | head -1`) -------------------------------
+# Python's advice for SIGPIPE (library/signal.html, "Note on SIGPIPE"): catch BrokenPipeError, point
+# stdout at devnull so the flush at interpreter exit cannot raise again, and exit 1 as Python does on
+# EPIPE (rich's Console does the same when a table meets a closed pipe).
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout is a pipe whose reader is gone (POLLERR), so a BrokenPipeError was stdout's own."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+    except (AttributeError, OSError, ValueError):  # no poll (Windows) or no real stdout (captured)
+        return False
+    return any(events & select.POLLERR for _fd, events in poller.poll(0))
+
+
+def _quiet_exit_on_closed_stdout() -> int:
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 1

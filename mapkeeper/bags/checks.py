@@ -71,6 +71,10 @@ class TfChain:
             frames.append(hop.parent)
         return cls(frames, hops, parent_of.get(odom))
 
+    def reached(self, odom: str) -> bool:
+        """Whether the path up from the base frame arrived at ``odom``."""
+        return self.frames[-1] == odom
+
 
 class Verdict(NamedTuple):
     """A check's outcome before it is named."""
@@ -175,8 +179,10 @@ def _summarize(ev: Evidence) -> None:
             )
         )
     if ev.is_drive:
-        head = [ev.chain.odom_parent.parent] if ev.chain.odom_parent else []
-        report.tf_chain = head + list(reversed(ev.chain.frames))
+        # odom's parent (map) belongs in front only when the path from the base frame reached odom
+        chain = ev.chain
+        head = [chain.odom_parent.parent] if chain.odom_parent and chain.reached(ev.settings.odom_frame) else []
+        report.tf_chain = head + list(reversed(chain.frames))
     for topic in sorted(rec.scans):
         report.scans.append(rec.scans[topic].summary(topic))
     report.motion_source = rec.motion_source
@@ -191,7 +197,7 @@ def _tf_odom_base(ev: Evidence) -> Verdict:
     s, chain = ev.settings, ev.chain
     if not ev.is_drive:
         return Verdict("skip", "no TF, odometry or scans recorded: not a drive")
-    if chain.frames[-1] == s.odom_frame:
+    if chain.reached(s.odom_frame):
         rates = ", ".join(
             f"{h.parent} -> {h.child} " + ("static" if h.link.static else f"{h.link.rate_hz or 0:.1f} Hz")
             for h in reversed(chain.hops)
@@ -259,25 +265,39 @@ def _scan_readings(ev: Evidence) -> Verdict | None:
 
 
 def _frames(ev: Evidence) -> Verdict:
+    """Scan and odometry frames against TF and the expected frames.
+
+    Odometry whose child frame is not the base frame is only a warning when TF links both:
+    slam_toolbox takes the robot's pose from TF (odom_frame -> base_frame), never from the
+    odometry topic: GetPoseHelper::getOdomPose transforms base_frame_ into odom_frame_ with tf_
+    (include/slam_toolbox/get_pose_helper.hpp lines 42-59, built in slam_toolbox_common.cpp line 61).
+    """
     s, rec = ev.settings, ev.recording
-    frames_in_tf = {f for key in rec.links for f in key}
+    links = list(rec.links)
+    frames_in_tf = {f for key in links for f in key}
+    who = "spec" if s.spec else "stock"
     problems: list[str] = []
+    notes: list[str] = []
     for scan in ev.report.scans:
         for frame in scan.frames:
             if frame not in frames_in_tf:
                 problems.append(f"{scan.topic} frame {frame!r} is not in TF")
             elif sensor_mount(s.base_frame, frame, rec.static_parents) is None and not share_root(
-                frame, s.base_frame, rec.links
+                frame, s.base_frame, links
             ):
                 problems.append(f"{scan.topic} frame {frame!r} is not linked to {s.base_frame!r}")
     for (frame, child), n in sorted(rec.odom_frames.items()):
         if frame != s.odom_frame or child != s.base_frame:
-            problems.append(f"odometry frames {frame} -> {child} ({n} messages), spec {s.odom_frame} -> {s.base_frame}")
+            text = f"odometry frames {frame} -> {child} ({n} messages), {who} {s.odom_frame} -> {s.base_frame}"
+            linked = frame == s.odom_frame and child in frames_in_tf and share_root(child, s.base_frame, links)
+            (notes if linked else problems).append(text + (" (both in TF)" if linked else ""))
     for name in (s.odom_frame, s.base_frame):
         if frames_in_tf and name not in frames_in_tf:
-            problems.append(f"spec frame {name!r} is not in TF")
+            problems.append(f"{who} frame {name!r} is not in TF")
     if problems:
-        return Verdict("fail", "; ".join(problems))
+        return Verdict("fail", "; ".join(problems + notes))
+    if notes:
+        return Verdict("warn", "; ".join(notes))
     if not frames_in_tf and not rec.odom_frames:
         return Verdict("skip", "no TF and no odometry recorded")
     return Verdict("ok", f"scan, odometry and TF frames match {s.odom_frame}/{s.base_frame}")
@@ -286,9 +306,14 @@ def _frames(ev: Evidence) -> Verdict:
 def _phantom_motion(ev: Evidence) -> Verdict:
     rec, report = ev.recording, ev.report
     source = report.motion_source
-    if not source or rec.motion_scan is None:
-        missing = "odometry" if not source else "a scan"
-        return Verdict("skip", f"no {missing} recorded")
+    if not source:
+        return Verdict("skip", "no odometry recorded")
+    if rec.motion_scan is None:
+        if not rec.scans:
+            return Verdict("skip", "no LaserScan recorded")
+        hint = "" if ev.settings.scan_topic else ": a spec's lidar.scan_topic names the lidar's"
+        others = ", ".join(sorted(rec.scans))
+        return Verdict("skip", f"no LaserScan on {ev.settings.motion_scan_topic}, several others ({others}){hint}")
     if report.phantom_windows:
         text = "; ".join(w.describe() for w in report.phantom_windows)
         return Verdict("fail", f"{source} moves, {rec.motion_scan} does not: {text}")

@@ -169,7 +169,7 @@ class Recording:
         self.plugged = PluggedMotion()
         self.bad_state = 0
         scan_topics = sorted(t for t, m in self.types.items() if m == LASER_SCAN)
-        wanted = settings.scan_topic or "/scan"
+        wanted = settings.motion_scan_topic
         self.motion_scan = wanted if wanted in scan_topics else (scan_topics[0] if len(scan_topics) == 1 else None)
         odoms = sorted(t for t, m in self.types.items() if m == ODOMETRY)
         self.odom_topic = "/odom" if "/odom" in odoms else (odoms[0] if odoms else None)
@@ -179,7 +179,12 @@ class Recording:
         self.handlers = self._handlers()
         # topics the checks read by name: an unknown type there is bad input, not "nothing recorded"
         named = {wanted, "/tf", "/tf_static", "/odom", settings.driver_topic, *self.handlers}
-        unknown = sorted(f"{t} ({self.types[t]})" for t in named if t in self.types and not self.known[t])
+        problems = {t.topic: t.problem for t in infos}
+        unknown = sorted(
+            f"{t} ({self.types[t]}{': ' + problems[t] if problems[t] else ''})"
+            for t in named
+            if t in self.types and not self.known[t]
+        )
         if unknown:
             raise BagError(
                 "message types unknown to this bag's definitions and to the Humble typestore: " + ", ".join(unknown),

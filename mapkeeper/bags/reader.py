@@ -6,19 +6,35 @@ definitions (Humble .db3 bags never do), and works around old sqlite3 bags whose
 disagrees with metadata.yaml (rosbag2's own talker test bag): rosbags matches the two by their
 QoS text and silently yields no messages for such a bag, so the storage files are read directly.
 Messages stream in bag-time order; nothing is held beyond the current message.
+
+A message definition rosbags cannot parse no longer refuses the whole bag: rosbag2 (Iron and later)
+records a service-event topic's schema as the service's .srv text (ros2/rosbag2 issue 2365), which is no
+message definition, so such a connection is read without a definition and its type counts as unknown;
+only a check that needs that topic refuses it (naming it). Every refusal is one line (:func:`reason`):
+rosbags' multi-line parse dumps and its empty assertion messages are turned into the cause.
 """
 
 from __future__ import annotations
 
+import re
+import traceback
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 from mapkeeper.errors import BagError
 
-__all__ = ["BagReader", "TopicInfo", "require_rosbags"]
+__all__ = ["BagReader", "TopicInfo", "reason", "require_rosbags"]
+
+MAX_REASON = 240  # characters of a rosbags message shown in a one-line error
+_ASSERTION_MEANS = {
+    # rosbags' rosbag1 reader asserts the exact record layout rosbag writes (rosbag1/reader.py)
+    "read_index_data": "its index records are not laid out as rosbag writes them, so rosbags cannot index it",
+    "messages": "a message record does not match the bag's index",
+}
 
 
 def require_rosbags() -> None:
@@ -37,6 +53,7 @@ class TopicInfo:
     msgtype: str
     count: int
     known: bool  # its type is in the bag's definitions or the Humble typestore
+    problem: str = ""  # why its type is not known when its definition could not be parsed
 
 
 class BagReader:
@@ -47,6 +64,7 @@ class BagReader:
         self._reader: Any = None
         self.storage = ""
         self.compression = ""
+        self._unparsed: dict[str, str] = {}  # msgtype -> why its recorded definition was set aside
 
     def __enter__(self) -> BagReader:
         require_rosbags()
@@ -78,11 +96,14 @@ class BagReader:
 
         try:
             reader = AnyReader(paths, default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+            rosbag1, rosbag2 = _lenient_readers()
+            reader.readers = [rosbag2(p) for p in paths] if reader.is2 else [rosbag1(p) for p in paths]
             reader.open()
         except FileNotFoundError as exc:
             raise BagError(f"missing file: {exc}", path=self.path) from None
         except Exception as exc:  # rosbags raises many types (AnyReaderError, ReaderError, YAML, apsw, ...)
-            raise BagError(f"cannot read this bag: {exc}", path=self.path) from None
+            raise BagError(f"cannot read this bag: {reason(exc)}", path=self.path) from None
+        self._unparsed = {k: v for r in reader.readers for k, v in getattr(r, "unparsed", {}).items()}
         return reader
 
     def _storage_files_unmatched(self) -> list[Path] | None:
@@ -158,7 +179,7 @@ class BagReader:
         for c in self._reader.connections:
             prev = out.get(c.topic)
             count = c.msgcount + (prev.count if prev else 0)
-            out[c.topic] = TopicInfo(c.topic, c.msgtype, count, c.msgtype in known)
+            out[c.topic] = TopicInfo(c.topic, c.msgtype, count, c.msgtype in known, self._unparsed.get(c.msgtype, ""))
         return [out[k] for k in sorted(out)]
 
     def messages(self, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
@@ -172,11 +193,105 @@ class BagReader:
         except BagError:
             raise
         except Exception as exc:
-            raise BagError(f"cannot read this bag's messages: {exc}", path=self.path) from None
+            raise BagError(f"cannot read this bag's messages: {reason(exc)}", path=self.path) from None
 
     def deserialize(self, raw: bytes, msgtype: str) -> Any:
         """Deserialize with rosbags (CDR or ROS 1); a BagError naming the type when it is unknown or corrupt."""
         try:
             return self._reader.deserialize(raw, msgtype)
         except Exception as exc:
-            raise BagError(f"cannot decode a {msgtype} message: {exc}", path=self.path) from None
+            raise BagError(f"cannot decode a {msgtype} message: {reason(exc)}", path=self.path) from None
+
+
+def reason(exc: BaseException) -> str:
+    """Why rosbags refused, in one line: its message, or where it failed when the message is empty.
+
+    rosbags' parse errors carry the whole definition over many lines, its index errors a tuple's
+    repr, and its internal ``assert`` checks (rosbag1 index records of another layout) no text at all.
+    """
+    text = str(exc).strip()
+    if "Could not parse" in text:
+        found = re.search(r"MSG: ([\w/]+)", text)
+        what = f"the message definition of {found.group(1)}" if found else "a message definition"
+        service = " (it is a service definition, which rosbags cannot use)" if "SRV: " in text else ""
+        return f"{what} in the bag cannot be parsed by rosbags{service}"
+    text = re.sub(r"\('(.*)',\)", r"\1", text)  # rosbags' "Bag index looks damaged: ('...',)"
+    if not text:
+        frames = traceback.extract_tb(exc.__traceback__)
+        inside = [f for f in frames if "rosbags" in f.filename] or frames
+        if not inside:
+            return f"{type(exc).__name__} (no detail given)"
+        last = inside[-1]
+        where = f"{last.name}, {'/'.join(Path(last.filename).parts[-2:])}:{last.lineno}"
+        if isinstance(exc, AssertionError):
+            what = _ASSERTION_MEANS.get(last.name, "its layout is not what rosbags expects")
+            return f"rosbags cannot read it: {what} (a consistency check failed in {where})"
+        return f"{type(exc).__name__} in rosbags ({where})"
+    first, _, more = text.partition("\n")
+    first = first + (" ..." if more.strip() else "")
+    return first if len(first) <= MAX_REASON else first[: MAX_REASON - 4] + " ..."
+
+
+def _definition_problem(conn: Any) -> str | None:
+    """Why rosbags cannot parse ``conn``'s recorded message definition, or None when it can."""
+    from rosbags.interfaces import MessageDefinitionFormat
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+    fmt, data = conn.msgdef.format, conn.msgdef.data
+    if fmt == MessageDefinitionFormat.NONE:
+        return None
+    if fmt == MessageDefinitionFormat.MSG and ("\nSRV: " in f"\n{data}" or "\n---\n" in data):
+        # rosbag2 writes a service-event topic's schema as the .srv text (ros2/rosbag2 issue 2365)
+        return "its recorded definition is a service definition, not a message definition"
+    try:
+        if fmt == MessageDefinitionFormat.MSG:
+            get_types_from_msg(data, conn.msgtype)
+        else:
+            sep = "=" * 80 + "\n"
+            parts = [p.split("\n", 1)[1] for p in data.split(sep)[1:]] if data.startswith(f"{sep}IDL: ") else [data]
+            for idl in parts:
+                get_types_from_idl(idl)
+    except Exception as exc:  # rosbags' parsers raise their own and grammar errors
+        return f"its recorded definition cannot be parsed: {reason(exc)}"
+    return None
+
+
+def _set_aside_unparsable(connections: list[Any]) -> dict[str, str]:
+    """Read connections whose definition rosbags cannot parse without one; return msgtype -> why."""
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+    unparsed: dict[str, str] = {}
+    for i, conn in enumerate(connections):
+        problem = _definition_problem(conn)
+        if problem is not None:
+            unparsed[conn.msgtype] = problem
+            connections[i] = conn._replace(msgdef=MessageDefinition(MessageDefinitionFormat.NONE, ""))
+    return unparsed
+
+
+@cache
+def _lenient_readers() -> tuple[type[Any], type[Any]]:
+    """rosbags' ROS 1 and rosbag2 readers that set aside definitions rosbags cannot parse.
+
+    AnyReader parses every connection's definition when it opens and gives up on the first it cannot
+    parse; these readers run first (AnyReader enters them) and leave such a connection without one.
+    Their connections are matched by id and topic, never by definition, so messages stream as before.
+    """
+    from rosbags.rosbag1 import Reader as Rosbag1Reader
+    from rosbags.rosbag2 import Reader as Rosbag2Reader
+
+    class LenientRosbag1(Rosbag1Reader):
+        unparsed: dict[str, str]
+
+        def open(self) -> None:
+            super().open()
+            self.unparsed = _set_aside_unparsable(self.connections)
+
+    class LenientRosbag2(Rosbag2Reader):
+        unparsed: dict[str, str]
+
+        def open(self) -> None:
+            super().open()
+            self.unparsed = _set_aside_unparsable(self.connections)
+
+    return LenientRosbag1, LenientRosbag2

@@ -44,7 +44,7 @@ def _print_report(r: BagReport) -> None:
     comp = f", {r.compression}" if r.compression else ""
     printer.line(
         f"{r.bag}: ROS {r.ros} bag ({r.storage}{comp}), {r.messages} messages, {r.duration_s:.1f} s, "
-        f"{r.size_bytes / 1e6:.1f} MB; checked against {r.settings.spec or 'stock values (no spec)'}"
+        f"{r.size_bytes / 1e6:.1f} MB; checked against {r.settings.against}"
     )
     printer.table(
         "topics",

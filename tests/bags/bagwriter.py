@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,17 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
-__all__ = ["Drive", "Room", "latched_qos", "scan_ranges", "typestore", "write_drive", "write_map_bag"]
+__all__ = [
+    "Drive",
+    "Room",
+    "latched_qos",
+    "scan_ranges",
+    "typestore",
+    "write_drive",
+    "write_map_bag",
+    "write_ros1_strings",
+    "write_service_event_bag",
+]
 
 Floats = npt.NDArray[np.float64]
 TS = get_typestore(Stores.ROS2_HUMBLE)
@@ -108,6 +119,7 @@ class Drive:
     lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # laser in the base frame (x, y, yaw)
     static_child: str | None = None  # frame /tf_static links to base (default: scan_frame)
     scan_topic: str = "/scan"
+    scan_copies: tuple[str, ...] = ()  # more LaserScan topics carrying the same scans (a second lidar driver)
     beams: int = 360
     range_min: float = 0.12  # header values
     range_max: float = 7.94
@@ -251,22 +263,20 @@ def _messages(drive: Drive, room: Room) -> Iterator[tuple[str, int, Any]]:
             if drive.beyond_share:
                 pick = rng.random(drive.beams) < drive.beyond_share
                 r[pick] = drive.range_max + 0.5 + rng.random(int(pick.sum()))
-            yield (
-                drive.scan_topic,
-                ns,
-                types["sensor_msgs/msg/LaserScan"](
-                    header=_header(ns, drive.scan_frame),
-                    angle_min=-math.pi,
-                    angle_max=math.pi - inc,
-                    angle_increment=inc,
-                    time_increment=0.0,
-                    scan_time=1.0 / drive.scan_hz,
-                    range_min=drive.range_min,
-                    range_max=drive.range_max,
-                    ranges=r.astype(np.float32),
-                    intensities=np.zeros(0, dtype=np.float32),
-                ),
+            scan = types["sensor_msgs/msg/LaserScan"](
+                header=_header(ns, drive.scan_frame),
+                angle_min=-math.pi,
+                angle_max=math.pi - inc,
+                angle_increment=inc,
+                time_increment=0.0,
+                scan_time=1.0 / drive.scan_hz,
+                range_min=drive.range_min,
+                range_max=drive.range_max,
+                ranges=r.astype(np.float32),
+                intensities=np.zeros(0, dtype=np.float32),
             )
+            for topic in (drive.scan_topic, *drive.scan_copies):
+                yield topic, ns, scan
         elif kind == "plug":
             plugged = _in(t, drive.plugged)
             if drive.plugged_via in ("driver", "both"):
@@ -319,7 +329,8 @@ def write_drive(path: Path, drive: Drive | None = None, room: Room | None = None
     msgtypes = dict(_MSGTYPES)
     if drive.odom_topic:
         msgtypes[drive.odom_topic] = "nav_msgs/msg/Odometry"
-    msgtypes[drive.scan_topic] = "sensor_msgs/msg/LaserScan"
+    for topic in (drive.scan_topic, *drive.scan_copies):
+        msgtypes[topic] = "sensor_msgs/msg/LaserScan"
     msgtypes[drive.driver_topic] = "std_msgs/msg/String"
     msgtypes[drive.battery_topic] = "sensor_msgs/msg/BatteryState"
     with _open_writer(path, drive.storage, drive.compression) as writer:
@@ -368,3 +379,112 @@ def write_map_bag(
         for ns, grid in grids:
             writer.write(conn, ns, TS.serialize_cdr(grid, "nav_msgs/msg/OccupancyGrid"))
     return path
+
+
+def write_service_event_bag(path: Path, drive: Drive | None = None) -> Path:
+    """An MCAP drive that also recorded a service's events, with the schema rosbag2 writes for them.
+
+    rosbag2 (Iron and later) records ``/add_two_ints/_service_event`` as
+    ``example_interfaces/srv/AddTwoInts_Event`` and stores the service's .srv text as its ros2msg
+    schema (ros2/rosbag2 issue 2365: "raw service definition is stored in mcap schema").
+    """
+    write_drive(path, drive or Drive(duration_s=4.0, storage="mcap"))
+    srv = "=" * 80 + "\nSRV: example_interfaces/srv/AddTwoInts\nint64 a\nint64 b\n---\nint64 sum\n"
+    events = path.parent / f"{path.name}.events"
+    with Writer(events, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection(
+            "/add_two_ints/_service_event",
+            "example_interfaces/srv/AddTwoInts_Event",
+            msgdef=srv,
+            rihs01="RIHS01_" + "0" * 64,
+        )
+        writer.write(conn, START_NS + 10**9, bytes(4) + bytes(40))
+    _merge_mcap_dirs(path, events)
+    return path
+
+
+def _merge_mcap_dirs(path: Path, extra: Path) -> None:
+    """Add ``extra``'s storage file to the bag at ``path`` (rosbag2 bags may have several files)."""
+    import shutil
+
+    import yaml
+
+    meta = yaml.safe_load((path / "metadata.yaml").read_text())
+    more = yaml.safe_load((extra / "metadata.yaml").read_text())
+    info, add = meta["rosbag2_bagfile_information"], more["rosbag2_bagfile_information"]
+    for name in add["relative_file_paths"]:
+        shutil.move(extra / name, path / f"events_{name}")
+        info["relative_file_paths"].append(f"events_{name}")
+    info["files"] += [dict(f, path=f"events_{f['path']}") for f in add["files"]]
+    info["topics_with_message_count"] += add["topics_with_message_count"]
+    info["message_count"] += add["message_count"]
+    (path / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    shutil.rmtree(extra)
+
+
+_U32 = struct.Struct("<I")
+
+
+def write_ros1_strings(path: Path, count: int = 5, *, index_field: bool = False) -> Path:
+    """A ROS 1 (v2.0) bag of ``count`` std_msgs/String messages on /chatter.
+
+    ``index_field`` adds one field to every INDEX_DATA record's header. The format allows it (a
+    record header is a list of name=value fields; readers look fields up by name), but rosbags'
+    rosbag1 reader expects exactly the four fields rosbag writes (``assert size == 47`` in
+    ``read_index_data``), so it cannot index such a bag.
+    """
+    from rosbags.rosbag1 import Writer as Ros1Writer
+
+    ts1 = get_typestore(Stores.ROS1_NOETIC)
+    string = ts1.types["std_msgs/msg/String"]
+    with Ros1Writer(path) as writer:
+        conn = writer.add_connection("/chatter", "std_msgs/msg/String", typestore=ts1)
+        for i in range(count):
+            writer.write(
+                conn, START_NS + i * 10**8, ts1.serialize_ros1(string(data=f"hello {i}"), "std_msgs/msg/String")
+            )
+    if index_field:
+        _widen_index_records(path)
+    return path
+
+
+def _records(raw: bytes, pos: int) -> Iterator[tuple[int, list[tuple[bytes, bytes]], bytes]]:
+    """Each ROS 1 bag record from ``pos``: offset, header fields, data."""
+    while pos < len(raw):
+        (hlen,) = _U32.unpack_from(raw, pos)
+        header, fields, at = raw[pos + 4 : pos + 4 + hlen], [], 0
+        while at < hlen:
+            (flen,) = _U32.unpack_from(header, at)
+            name, _, value = header[at + 4 : at + 4 + flen].partition(b"=")
+            fields.append((name, value))
+            at += 4 + flen
+        dpos = pos + 4 + hlen
+        (dlen,) = _U32.unpack_from(raw, dpos)
+        yield pos, fields, raw[dpos + 4 : dpos + 4 + dlen]
+        pos = dpos + 4 + dlen
+
+
+def _record(fields: list[tuple[bytes, bytes]], data: bytes) -> bytes:
+    header = b"".join(_U32.pack(len(n) + 1 + len(v)) + n + b"=" + v for n, v in fields)
+    return _U32.pack(len(header)) + header + _U32.pack(len(data)) + data
+
+
+def _widen_index_records(path: Path) -> None:
+    """Rewrite the bag with an extra ``hint=1`` field in each INDEX_DATA header; fix the offsets."""
+    raw = path.read_bytes()
+    magic = b"#ROSBAG V2.0\n"
+    records = list(_records(raw, len(magic)))
+    for _pos, fields, _data in records:
+        if dict(fields)[b"op"] == b"\x04":  # INDEX_DATA
+            fields.append((b"hint", b"1"))
+    moved, at = {}, len(magic)
+    for pos, fields, data in records:
+        moved[pos] = at
+        at += len(_record(fields, data))
+    out = bytearray(magic)
+    for _pos, fields, data in records:
+        for i, (name, value) in enumerate(fields):
+            if name in (b"index_pos", b"chunk_pos"):  # BAGHEADER, CHUNK_INFO: u64 file offsets
+                fields[i] = (name, struct.pack("<Q", moved[struct.unpack("<Q", value)[0]]))
+        out += _record(fields, data)
+    path.write_bytes(bytes(out))

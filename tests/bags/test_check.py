@@ -185,7 +185,8 @@ def test_real_corridor_drive_has_no_phantom_motion() -> None:
     assert status["phantom motion"] == "ok"
     assert status["tf odom -> base"] == "ok"
     assert status["tf map -> odom"] == "warn"  # recorded without slam_toolbox
-    assert status["frames"] == "ok"
+    # odometry is odom -> base_link, stock slam_toolbox reads odom -> base_footprint from TF: both are there
+    assert status["frames"] == "warn"
     assert status["scan readings"] == "warn"  # the RPLIDAR reports beyond its own 12 m range_max
     (scan,) = doc["scans"]
     assert scan["frames"] == ["rplidar_link"]
@@ -193,7 +194,7 @@ def test_real_corridor_drive_has_no_phantom_motion() -> None:
     assert 0.005 < scan["beyond_max_of_finite_share"] < 0.03
     assert doc["exit"] == 0
     # in-process too, so that numpy warnings (inf readings) fail the test under -W error
-    assert check_bag(shared_path("data/bags/comprobo22_macfirst_floor_take_2"), CheckSettings()).ok
+    assert check_bag(shared_path("data/bags/comprobo22_macfirst_floor_take_2"), CheckSettings.stock()).ok
 
 
 def test_real_drive_with_frozen_scans_is_found() -> None:
