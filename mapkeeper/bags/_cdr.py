@@ -91,7 +91,10 @@ def read_scan(raw: bytes) -> ScanView | None:
     stamp, frame, pos = _header(raw, 4)
     pos = _align(pos, 4)
     a_min, a_max, a_inc, _t_inc, _scan_t, r_min, r_max, n = _SCAN_FIELDS.unpack_from(raw, pos)
-    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=pos + _SCAN_FIELDS.size)
+    start = pos + _SCAN_FIELDS.size
+    if start + 4 * n > len(raw):  # never trust a length field the bytes cannot hold
+        raise ValueError(f"it declares {n} ranges, its {len(raw)} bytes hold at most {max(len(raw) - start, 0) // 4}")
+    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=start)
     return ScanView(stamp, frame, a_min, a_max, a_inc, r_min, r_max, ranges)
 
 

@@ -82,9 +82,14 @@ class LinkStats:
 
 
 class ScanStats:
-    """Counts of one scan topic; range statistics are computed in blocks of scans (vectorised)."""
+    """Counts of one scan topic; range statistics are computed in blocks of scans (vectorised).
+
+    A block holds up to ``BLOCK`` scans and never more than ``BLOCK_BYTES`` of ranges, so a lidar
+    with many beams gets shorter blocks instead of a larger buffer.
+    """
 
     BLOCK = 256
+    BLOCK_BYTES = 8 << 20
 
     def __init__(self) -> None:
         self.count = 0
@@ -97,6 +102,7 @@ class ScanStats:
         self._buf: npt.NDArray[np.float32] = np.empty((0, 0), dtype=np.float32)
         self._lim: npt.NDArray[np.float32] = np.empty((self.BLOCK, 2), dtype=np.float32)
         self._fill = 0
+        self._rows = 0  # scans per block for the current beam count
 
     def add(self, view: _cdr.ScanView) -> None:
         """Count one scan; its ranges join the current block."""
@@ -104,13 +110,14 @@ class ScanStats:
         self.frames[view.frame_id] += 1
         self.limits[(view.range_min, view.range_max)] += 1
         n = view.ranges.shape[0]
-        if n != self._buf.shape[1]:
+        if n != self._buf.shape[1] or not self._rows:
             self.flush()
-            self._buf = np.empty((self.BLOCK, n), dtype=np.float32)
+            self._rows = max(1, min(self.BLOCK, self.BLOCK_BYTES // (4 * max(n, 1))))
+            self._buf = np.empty((self._rows, n), dtype=np.float32)
         self._buf[self._fill] = view.ranges
         self._lim[self._fill] = (view.range_min, view.range_max)
         self._fill += 1
-        if self._fill == self.BLOCK:
+        if self._fill == self._rows:
             self.flush()
 
     def flush(self) -> None:
@@ -322,7 +329,12 @@ class Recording:
                 stats.last_ns = ns
             h = handlers.get(topic)
             if h is not None:
-                h(ns, raw)
+                try:
+                    h(ns, raw)
+                except BagError as exc:  # name the message: topic, its number, time from the bag start
+                    n = topics[topic].count
+                    at = (ns - self.bag.start_ns) / 1e9
+                    raise BagError(f"{topic} message {n} at {at:.3f} s: {exc.message}", path=exc.path) from None
             pending += 1
             if pending == PROGRESS_EVERY and progress is not None:
                 progress.advance(pending)

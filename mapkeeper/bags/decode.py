@@ -7,14 +7,19 @@ deserializer through :meth:`BagReader.deserialize`, so a surprise costs speed, n
 
 from __future__ import annotations
 
+import struct
+from typing import Any
+
 import numpy as np
 
 from mapkeeper.bags import _cdr
 from mapkeeper.bags.reader import BagReader
+from mapkeeper.errors import BagError
 
 __all__ = [
     "BATTERY",
     "LASER_SCAN",
+    "MAX_BEAMS",
     "ODOMETRY",
     "STRING",
     "TF_MESSAGE",
@@ -29,9 +34,16 @@ TF_TYPES = {TF_MESSAGE, "tf/msg/tfMessage"}  # the second: ROS 1 bags recorded b
 STRING = "std_msgs/msg/String"
 BATTERY = "sensor_msgs/msg/BatteryState"
 
+MAX_BEAMS = 100_000
+"""Beams per LaserScan read at most. Real 2D lidars give a few thousand (an RPLIDAR A1 360, an
+Hokuyo UST-10LX 1081, a SICK LMS4000 4320); a scan of more is a broken or hostile bag, and refusing
+it keeps memory bounded (the scan statistics hold blocks of scans)."""
 
-def _stamp_ns(header: object) -> int:
-    stamp = header.stamp  # type: ignore[attr-defined]
+_MALFORMED = (struct.error, ValueError, IndexError, OverflowError)  # UnicodeDecodeError is a ValueError
+
+
+def _stamp_ns(header: Any) -> int:
+    stamp = header.stamp
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
@@ -42,12 +54,27 @@ class Decoders:
         self._bag = bag
         self._cdr = bag.ros2
 
+    def _malformed(self, msgtype: str, exc: Exception) -> BagError:
+        return BagError(f"cannot decode a {msgtype} message: {exc or type(exc).__name__}", path=self._bag.path)
+
     def scan(self, raw: bytes) -> _cdr.ScanView:
-        """A sensor_msgs/msg/LaserScan: header, angles, limits and the ranges."""
-        view = _cdr.read_scan(raw) if self._cdr else None
-        if view is not None:
-            return view
-        m = self._bag.deserialize(raw, LASER_SCAN)
+        """A sensor_msgs/msg/LaserScan: header, angles, limits and the ranges (at most MAX_BEAMS)."""
+        try:
+            view = _cdr.read_scan(raw) if self._cdr else None
+        except _MALFORMED as exc:
+            raise self._malformed(LASER_SCAN, exc) from None
+        if view is None:
+            view = self._scan_of(self._bag.deserialize(raw, LASER_SCAN))
+        if view.ranges.shape[0] > MAX_BEAMS:
+            raise BagError(
+                f"a LaserScan of {view.ranges.shape[0]} beams: no lidar gives that many (read up to {MAX_BEAMS})",
+                path=self._bag.path,
+            )
+        return view
+
+    @staticmethod
+    def _scan_of(m: Any) -> _cdr.ScanView:
+        """The checks' view of a LaserScan rosbags deserialized."""
         return _cdr.ScanView(
             _stamp_ns(m.header),
             m.header.frame_id,
@@ -61,7 +88,10 @@ class Decoders:
 
     def odometry(self, raw: bytes) -> _cdr.Pose2D:
         """A nav_msgs/msg/Odometry reduced to its frames and planar pose."""
-        pose = _cdr.read_odometry(raw) if self._cdr else None
+        try:
+            pose = _cdr.read_odometry(raw) if self._cdr else None
+        except _MALFORMED as exc:
+            raise self._malformed(ODOMETRY, exc) from None
         if pose is not None:
             return pose
         m = self._bag.deserialize(raw, ODOMETRY)
@@ -72,7 +102,10 @@ class Decoders:
 
     def tf(self, raw: bytes, msgtype: str) -> list[_cdr.TfEdge]:
         """Every transform of a TF message (tf2 or ROS 1 tf), reduced to the plane."""
-        edges = _cdr.read_tf(raw) if self._cdr and msgtype == TF_MESSAGE else None
+        try:
+            edges = _cdr.read_tf(raw) if self._cdr and msgtype == TF_MESSAGE else None
+        except _MALFORMED as exc:
+            raise self._malformed(msgtype, exc) from None
         if edges is not None:
             return edges
         out = []

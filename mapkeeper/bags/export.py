@@ -11,11 +11,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from mapkeeper.bags._cdr import yaw_of
 from mapkeeper.bags.reader import BagReader
 from mapkeeper.errors import BagError, UsageError
+
+if TYPE_CHECKING:
+    from mapkeeper.maps import OccupancyMap
 
 __all__ = ["MapExport", "export_map", "parse_at"]
 
@@ -85,64 +88,92 @@ def export_map(
     free_thresh: float = 0.196,
     occupied_thresh: float = 0.65,
 ) -> MapExport:
-    """Write the newest grid on ``topic`` (at or before ``at`` seconds from the bag start) as ``out``.yaml + image."""
-    import numpy as np
+    """Write the newest grid on ``topic`` (at or before ``at`` seconds from the bag start) as ``out``.yaml + image.
 
-    from mapkeeper.maps import OccupancyMap, save_map
+    The grid is checked before anything is written: a resolution that is not finite and > 0, an
+    origin that is not finite, or data that does not hold width x height cells refuse the export
+    (BagError naming the message and the field), as map_server could not load such a map.
+    """
+    from mapkeeper.maps import save_map
 
     if out.suffix in (".yaml", ".yml", ".pgm", ".png"):
         out = out.with_suffix("")
     with BagReader(bag_path) as bag:
-        infos = {t.topic: t for t in bag.topics()}
-        grids = sorted(t for t, i in infos.items() if i.msgtype == OCCUPANCY_GRID)
-        info = infos.get(topic)
-        if info is None:
-            have = ", ".join(grids) if grids else "none"
-            raise BagError(f"no topic {topic} in this bag (OccupancyGrid topics: {have})", path=bag_path)
-        if info.msgtype != OCCUPANCY_GRID:
-            raise BagError(f"{topic} is {info.msgtype}, not {OCCUPANCY_GRID}", path=bag_path)
-        if not info.known:
-            raise BagError(f"{topic}: type {info.msgtype} is unknown to this bag and the Humble typestore")
-        # an --at beyond 1e9 s (2001) is an absolute bag time (epoch seconds), else seconds from the start
-        limit = None if at is None else round(at * 1e9) + (0 if at >= ABSOLUTE_AFTER_S else bag.start_ns)
-        chosen: tuple[int, bytes] | None = None
-        index = count = 0
-        first_ns: int | None = None
-        for _topic, _type, ns, raw in bag.messages({topic}):
-            first_ns = ns if first_ns is None else first_ns
-            count += 1
-            if limit is None or ns <= limit:
-                chosen, index = (ns, raw), count - 1
-        if chosen is None:
-            if first_ns is None:
-                raise BagError(f"{topic} has no messages", path=bag_path)
-            raise BagError(
-                f"no map on {topic} at or before {at:g} s; the first is at {(first_ns - bag.start_ns) / 1e9:.3f} s",
-                path=bag_path,
-            )
-        msg = bag.deserialize(chosen[1], OCCUPANCY_GRID)
-        start_ns = bag.start_ns
-    width, height = int(msg.info.width), int(msg.info.height)
-    data = np.asarray(msg.data, dtype=np.int8)
-    if width <= 0 or height <= 0 or data.size != width * height:
-        raise BagError(f"{topic}: grid data has {data.size} cells, info says {width} x {height}", path=bag_path)
-    o, q = msg.info.origin.position, msg.info.origin.orientation
-    yaw = yaw_of(q.x, q.y, q.z, q.w)
-    grid = OccupancyMap(
-        data=data.reshape(height, width), resolution=_float32_value(msg.info.resolution), origin=(o.x, o.y, yaw)
-    )
+        pick = _pick(bag, topic, at)
+        msg = bag.deserialize(pick.raw, OCCUPANCY_GRID)
+        offset_s = round((pick.ns - bag.start_ns) / 1e9, 3)
+    label = f"{topic} message {pick.index + 1} of {pick.count} (at {offset_s:.3f} s)"
+    grid = _grid(msg, label, bag_path)
     yaml_path, image_path = save_map(
         grid, out, image_format=image_format, mode=mode, free_thresh=free_thresh, occupied_thresh=occupied_thresh
     )
+    height, width = grid.data.shape
     return MapExport(
-        yaml_path,
-        image_path,
-        width,
-        height,
-        grid.resolution,
-        grid.origin,
-        chosen[0],
-        round((chosen[0] - start_ns) / 1e9, 3),
-        index,
-        count,
+        yaml_path, image_path, width, height, grid.resolution, grid.origin, pick.ns, offset_s, pick.index, pick.count
     )
+
+
+@dataclass(frozen=True)
+class _Pick:
+    """The chosen grid message: bag time, raw bytes, its index among the topic's messages, and their count."""
+
+    ns: int
+    raw: bytes
+    index: int
+    count: int
+
+
+def _pick(bag: BagReader, topic: str, at: float | None) -> _Pick:
+    """The newest message on ``topic`` at or before ``at`` (None: the last one)."""
+    infos = {t.topic: t for t in bag.topics()}
+    grids = sorted(t for t, i in infos.items() if i.msgtype == OCCUPANCY_GRID)
+    info = infos.get(topic)
+    if info is None:
+        have = ", ".join(grids) if grids else "none"
+        raise BagError(f"no topic {topic} in this bag (OccupancyGrid topics: {have})", path=bag.path)
+    if info.msgtype != OCCUPANCY_GRID:
+        raise BagError(f"{topic} is {info.msgtype}, not {OCCUPANCY_GRID}", path=bag.path)
+    if not info.known:
+        why = f": {info.problem}" if info.problem else ""
+        raise BagError(f"{topic}: type {info.msgtype} is unknown to this bag and the Humble typestore{why}")
+    # an --at beyond 1e9 s (2001) is an absolute bag time (epoch seconds), else seconds from the start
+    limit = None if at is None else round(at * 1e9) + (0 if at >= ABSOLUTE_AFTER_S else bag.start_ns)
+    chosen: tuple[int, bytes] | None = None
+    index = count = 0
+    first_ns: int | None = None
+    for _topic, _type, ns, raw in bag.messages({topic}):
+        first_ns = ns if first_ns is None else first_ns
+        count += 1
+        if limit is None or ns <= limit:
+            chosen, index = (ns, raw), count - 1
+    if chosen is None:
+        if first_ns is None or at is None:
+            raise BagError(f"{topic} has no messages", path=bag.path)
+        raise BagError(
+            f"no map on {topic} at or before {at:g} s; the first is at {(first_ns - bag.start_ns) / 1e9:.3f} s",
+            path=bag.path,
+        )
+    return _Pick(chosen[0], chosen[1], index, count)
+
+
+def _grid(msg: Any, label: str, path: Path) -> OccupancyMap:
+    """The message's grid in Nav2 order, refused (BagError naming ``label`` and the field) when unusable."""
+    import numpy as np
+
+    from mapkeeper.maps import OccupancyMap
+
+    width, height = int(msg.info.width), int(msg.info.height)
+    data = np.asarray(msg.data, dtype=np.int8)
+    if width <= 0 or height <= 0 or data.size != width * height:
+        raise BagError(f"{label}: grid data has {data.size} cells, info says {width} x {height}", path=path)
+    resolution = _float32_value(float(msg.info.resolution))
+    if not math.isfinite(resolution) or resolution <= 0:
+        raise BagError(f"{label}: info.resolution is {resolution}: a map needs a finite cell size > 0 m", path=path)
+    o, q = msg.info.origin.position, msg.info.origin.orientation
+    for name, value in (("x", o.x), ("y", o.y)):
+        if not math.isfinite(value):
+            raise BagError(f"{label}: info.origin.position.{name} is {value}: not a finite position", path=path)
+    yaw = yaw_of(q.x, q.y, q.z, q.w)
+    if not math.isfinite(yaw):
+        raise BagError(f"{label}: info.origin.orientation {q.x, q.y, q.z, q.w} is not a finite rotation", path=path)
+    return OccupancyMap(data=data.reshape(height, width), resolution=resolution, origin=(o.x, o.y, yaw))

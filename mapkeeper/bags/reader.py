@@ -30,6 +30,7 @@ from mapkeeper.errors import BagError
 __all__ = ["BagReader", "TopicInfo", "reason", "require_rosbags"]
 
 MAX_REASON = 240  # characters of a rosbags message shown in a one-line error
+_ROSBAG2_WRITES = {"timestamp": "an integer (bag time, ns)", "data": "a blob (the serialized message)"}
 _ASSERTION_MEANS = {
     # rosbags' rosbag1 reader asserts the exact record layout rosbag writes (rosbag1/reader.py)
     "read_index_data": "its index records are not laid out as rosbag writes them, so rosbags cannot index it",
@@ -102,7 +103,9 @@ class BagReader:
         except FileNotFoundError as exc:
             raise BagError(f"missing file: {exc}", path=self.path) from None
         except Exception as exc:  # rosbags raises many types (AnyReaderError, ReaderError, YAML, apsw, ...)
-            raise BagError(f"cannot read this bag: {reason(exc)}", path=self.path) from None
+            raise BagError(
+                f"cannot read this bag: {_sqlite_damage(self.path) or reason(exc)}", path=self.path
+            ) from None
         self._unparsed = {k: v for r in reader.readers for k, v in getattr(r, "unparsed", {}).items()}
         return reader
 
@@ -189,11 +192,22 @@ class BagReader:
             return
         try:
             for conn, ns, raw in self._reader.messages(connections=conns):
+                if type(ns) is not int or isinstance(raw, str):
+                    raise BagError(self._damaged_row(conn.topic, ns, raw), path=self.path)
                 yield conn.topic, conn.msgtype, ns, raw
         except BagError:
             raise
         except Exception as exc:
-            raise BagError(f"cannot read this bag's messages: {reason(exc)}", path=self.path) from None
+            why = _sqlite_damage(self.path) or reason(exc)
+            raise BagError(f"cannot read this bag's messages: {why}", path=self.path) from None
+
+    def _damaged_row(self, topic: str, ns: object, raw: object) -> str:
+        """A message whose bag time is no integer (ns) or whose data is text: the storage was written wrongly."""
+        column = "timestamp" if type(ns) is not int else "data"
+        value = ns if column == "timestamp" else raw
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        where = f" (the sqlite3 messages.{column} column)" if self.storage == "sqlite3" else ""
+        return f"a {topic} message's {column} is {type(value).__name__} {shown}{where}, not {_ROSBAG2_WRITES[column]}"
 
     def deserialize(self, raw: bytes, msgtype: str) -> Any:
         """Deserialize with rosbags (CDR or ROS 1); a BagError naming the type when it is unknown or corrupt."""
@@ -295,3 +309,34 @@ def _lenient_readers() -> tuple[type[Any], type[Any]]:
             self.unparsed = _set_aside_unparsable(self.connections)
 
     return LenientRosbag1, LenientRosbag2
+
+
+def _sqlite_damage(path: Path) -> str | None:
+    """The first row of the bag's plain .db3 files whose timestamp is no integer or whose data is no blob.
+
+    rosbag2 declares ``messages.timestamp INTEGER`` and ``data BLOB``, but sqlite stores any value in
+    any column; rosbags then fails far from the cause (``int - str``). Asked only after a failure.
+    """
+    import sqlite3
+
+    files = sorted(path.glob("*.db3")) if path.is_dir() else [path] if path.suffix == ".db3" else []
+    for db in files:
+        try:
+            con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        except sqlite3.Error:
+            continue
+        try:
+            row = con.execute(
+                "SELECT id, 'timestamp', typeof(timestamp), quote(timestamp) FROM messages "
+                "WHERE typeof(timestamp) != 'integer' UNION ALL "
+                "SELECT id, 'data', typeof(data), substr(quote(data), 1, 40) FROM messages "
+                "WHERE typeof(data) != 'blob' LIMIT 1"
+            ).fetchone()
+        except sqlite3.Error:
+            row = None
+        finally:
+            con.close()
+        if row is not None:
+            rid, column, kind, value = row
+            return f"{db.name}: messages row {rid}: {column} is {kind} {value}, not {_ROSBAG2_WRITES[column]}"
+    return None
