@@ -37,6 +37,7 @@ class MapExport:
     offset_s: float
     index: int
     count: int
+    warnings: tuple[str, ...] = ()  # what save_map says about the written files
 
     def to_json(self) -> dict[str, Any]:
         """The export as a JSON-ready document."""
@@ -51,6 +52,7 @@ class MapExport:
             "offset_s": self.offset_s,
             "index": self.index,
             "count": self.count,
+            "warnings": list(self.warnings),
         }
 
 
@@ -131,8 +133,14 @@ def export_map(
     grid = OccupancyMap(
         data=data.reshape(height, width), resolution=_float32_value(msg.info.resolution), origin=(o.x, o.y, yaw)
     )
-    yaml_path, image_path = save_map(
-        grid, out, image_format=image_format, mode=mode, free_thresh=free_thresh, occupied_thresh=occupied_thresh
+    yaml_path, image_path, warnings = save_map(
+        grid,
+        out,
+        image_format=image_format,
+        mode=mode,
+        free_thresh=free_thresh,
+        occupied_thresh=occupied_thresh,
+        make_parents=True,  # the CLI's output-path rule (fsutil)
     )
     return MapExport(
         yaml_path,
@@ -145,4 +153,5 @@ def export_map(
         round((chosen[0] - start_ns) / 1e9, 3),
         index,
         count,
+        warnings,
     )

@@ -89,6 +89,8 @@ def _map(args: argparse.Namespace) -> int:
             f"{result.yaml_path}: {result.width}x{result.height} @ {result.resolution:g} m from {args.topic} "
             f"at {result.offset_s:.3f} s ({result.index + 1} of {result.count} maps), image {result.image_path.name}"
         )
+        for text in result.warnings:
+            printer.warn(text)
     return 0
 
 

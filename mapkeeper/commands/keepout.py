@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,7 +30,10 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     add_json(make)
     make.set_defaults(handler=_make)
 
-    check = verbs.add_parser("check", help="check that a mask fits a map (resolution, lattice, yaw, coverage)")
+    check = verbs.add_parser(
+        "check",
+        help="check a mask on a map as Nav2's KeepoutFilter applies it (coverage, free cells left unconstrained)",
+    )
     check.add_argument("mask", type=Path, metavar="MASK.yaml")
     check.add_argument("map", type=Path, metavar="MAP.yaml")
     add_json(check)
@@ -87,6 +91,8 @@ def _options(args: argparse.Namespace, *, need_seed: bool) -> tuple[tuple[float,
         source = "--from"
     if need_seed and seed is None:
         raise UsageError("no seed point: pass --from X Y or --spec SPEC (its keepout.home)")
+    if seed is not None and not all(math.isfinite(v) for v in seed):
+        raise UsageError(f"seed point ({seed[0]:g}, {seed[1]:g}) from {source}: X and Y must be finite numbers")
     if args.free_rule is not None or args.free_min is not None or args.connectivity is not None:
         opts = MaskOptions(
             free_rule=args.free_rule or opts.free_rule,
@@ -120,6 +126,7 @@ def _make(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.maps import load_map
     from mapkeeper.maps.keepout import installed_mask_name, make_keepout, write_mask
+    from mapkeeper.maps.stats import human
 
     seed, opts, source = _options(args, need_seed=True)
     assert seed is not None
@@ -131,7 +138,7 @@ def _make(args: argparse.Namespace) -> int:
         f"Keepout mask made by mapkeeper keepout make from {args.map.name}: flood fill of free space\n"
         f"from ({seed[0]:g}, {seed[1]:g}) ({source}; {_describe(opts)}). 0 = keepout, 254 = allowed."
     )
-    yaml_path, pgm_path = write_mask(result.allowed, m, out, options=opts, comment=comment)
+    yaml_path, pgm_path = write_mask(result.allowed, m, out, options=opts, comment=comment, make_parents=True)
     leak = (
         f"the allowed area touches the map border ({result.border_cells} cells): free space leaks out of the "
         "room (an open door or a gap in the walls?); close it in the image or the mask allows it"
@@ -153,7 +160,7 @@ def _make(args: argparse.Namespace) -> int:
             }
         )
         return 0
-    printer.line(f"allowed cells {result.allowed_cells} m2 {round(result.area_m2, 4)}")
+    printer.line(f"allowed cells {result.allowed_cells} m2 {human(result.area_m2)}")
     printer.line(f"wrote {yaml_path} and {pgm_path}")
     if result.touches_border:
         printer.warn(leak)
@@ -175,37 +182,43 @@ def _mask_summary(mask: Any) -> dict[str, int]:
 def _check(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.maps import load_map
-    from mapkeeper.maps.keepout import check_mask, installed_mask_name
+    from mapkeeper.maps.keepout import installed_mask_name
+    from mapkeeper.maps.maskfilter import check_applied
+    from mapkeeper.maps.stats import human
 
     mask = load_map(args.mask)
     m = load_map(args.map)
-    problems = check_mask(mask, m)
+    report = check_applied(mask, m)
     summary = _mask_summary(mask)
     expected = installed_mask_name(args.map)
-    notes = []
+    notes = list(report.warnings)
     if args.mask.resolve() != expected.resolve():
         notes.append(f"navigation looks for {expected.name} next to {args.map.name}, not {args.mask.name}")
-    if summary["unknown"]:
-        notes.append(f"{summary['unknown']} mask cells load as unknown: the filter skips them (no keepout there)")
+    problems = report.problems
     if args.json:
-        printer.emit_json({"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary})
+        printer.emit_json(
+            {"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary, "nav2": report.doc}
+        )
     else:
         printer.line(
-            f"mask {mask.width}x{mask.height} res {mask.resolution:g} origin {mask.origin[0]:g} {mask.origin[1]:g}; "
-            f"map {m.width}x{m.height} res {m.resolution:g} origin {m.origin[0]:g} {m.origin[1]:g}"
+            f"mask {mask.width}x{mask.height} res {mask.resolution:g} origin {human(mask.origin[0], 3)} "
+            f"{human(mask.origin[1], 3)}; map {m.width}x{m.height} res {m.resolution:g} origin "
+            f"{human(m.origin[0], 3)} {human(m.origin[1], 3)}"
         )
         printer.line(
             f"mask cells: keepout {summary['keepout']} allowed {summary['allowed']} "
             f"unknown {summary['unknown']} partial {summary['partial']}"
         )
+        for fact in report.facts:
+            printer.line(fact)
         for note in notes:
             printer.warn(note)
         for p in problems:
-            printer.line(f"MISMATCH: {p}")
+            printer.line(f"PROBLEM: {p}")
         if not problems:
-            printer.line("mask fits the map")
+            printer.line("mask does its job on the map: every free map cell is keepout, allowed or a cost")
     if problems:
-        raise CheckFailed(f"{len(problems)} mismatch(es) between the mask and the map", path=args.mask)
+        raise CheckFailed(f"{len(problems)} problem(s) with the mask on this map", path=args.mask)
     return 0
 
 
@@ -213,6 +226,7 @@ def _fit(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.maps import load_map
     from mapkeeper.maps.keepout import fit_mask, installed_mask_name, write_mask
+    from mapkeeper.maps.stats import human
 
     seed, opts, source = _options(args, need_seed=args.refill)
     mask = load_map(args.mask)
@@ -228,7 +242,7 @@ def _fit(args: argparse.Namespace) -> int:
         else ("cells beyond the old mask are keepout")
     )
     comment = f"Keepout mask fitted by mapkeeper keepout fit: {args.mask.name} carried onto {args.map.name}; {how}."
-    yaml_path, pgm_path = write_mask(result.allowed, m, out, options=opts, comment=comment)
+    yaml_path, pgm_path = write_mask(result.allowed, m, out, options=opts, comment=comment, make_parents=True)
     allowed = int(result.allowed.sum())
     if args.json:
         printer.emit_json(
@@ -247,6 +261,6 @@ def _fit(args: argparse.Namespace) -> int:
         f"beyond the old mask {result.beyond_keepout} cells"
         + (f", refilled {result.refilled}" if args.refill else " (keepout)")
     )
-    printer.line(f"allowed cells {allowed} m2 {round(allowed * m.resolution * m.resolution, 4)}")
+    printer.line(f"allowed cells {allowed} m2 {human(allowed * m.resolution * m.resolution)}")
     printer.line(f"wrote {yaml_path} and {pgm_path}")
     return 0

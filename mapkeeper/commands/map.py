@@ -24,7 +24,12 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     show = verbs.add_parser("show", help="draw the map as a PNG (keepout overlay, poses, scale bar)")
     show.add_argument("map", type=Path, metavar="MAP.yaml")
-    show.add_argument("--keepout", type=Path, metavar="MASK.yaml", help="overlay this keepout mask in red")
+    show.add_argument(
+        "--keepout",
+        type=Path,
+        metavar="MASK.yaml",
+        help="overlay this keepout mask as Nav2 applies it: lethal cells red, free cells it leaves unconstrained amber",
+    )
     show.add_argument(
         "--pose",
         nargs=3,
@@ -100,26 +105,42 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
+    import math
+
     from mapkeeper import printer
+    from mapkeeper.fsutil import check_output_path
     from mapkeeper.maps import load_map
     from mapkeeper.maps.preview import render_map_png
 
     if args.max_size < 16:
         raise UsageError(f"--max-size {args.max_size} is too small for a readable picture (>= 16)")
+    for pose in args.pose:
+        if not all(math.isfinite(v) for v in pose):
+            raise UsageError(f"--pose {' '.join(f'{v:g}' for v in pose)}: X, Y and YAW must be finite numbers")
+    check_output_path(args.output, make_parents=True)  # before the map is even read
     m = load_map(args.map)
     mask = load_map(args.keepout) if args.keepout is not None else None
     poses = [(float(x), float(y), float(t)) for x, y, t in args.pose]
-    size = render_map_png(m, args.output, mask=mask, poses=poses, max_size=args.max_size)
+    size = render_map_png(m, args.output, mask=mask, poses=poses, max_size=args.max_size, make_parents=True)
     printer.line(f"wrote {args.output} ({size[0]}x{size[1]} px)")
+    if mask is not None:
+        from mapkeeper.maps.maskfilter import check_applied
+
+        report = check_applied(mask, m)
+        for text in report.warnings + report.problems:  # drawn anyway: red as Nav2 applies it, amber = loose
+            printer.warn(f"{args.keepout}: {text}")
     return 0
 
 
 def _convert(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.maps import load_map, save_map
+    from mapkeeper.maps.io import MAX_ORIGIN_DIGITS
 
+    if args.origin_digits is not None and not 1 <= args.origin_digits <= MAX_ORIGIN_DIGITS:
+        raise UsageError(f"--origin-digits {args.origin_digits} must be 1..{MAX_ORIGIN_DIGITS} (map_saver writes 3)")
     m = load_map(args.map)
-    yaml_path, image_path = save_map(
+    saved = save_map(
         m,
         args.output,
         image_format=args.format,
@@ -127,6 +148,9 @@ def _convert(args: argparse.Namespace) -> int:
         free_thresh=args.free_thresh,
         occupied_thresh=args.occupied_thresh,
         origin_digits=args.origin_digits,
+        make_parents=True,
     )
-    printer.line(f"wrote {yaml_path} and {image_path}")
+    printer.line(f"wrote {saved.yaml_path} and {saved.image_path}")
+    for text in saved.warnings:
+        printer.warn(text)
     return 0

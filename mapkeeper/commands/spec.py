@@ -122,7 +122,7 @@ def _import(args: argparse.Namespace) -> int:
 def _schema(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.errors import CheckFailed
-    from mapkeeper.fsutil import atomic_write_text
+    from mapkeeper.fsutil import atomic_write_text, make_parent_folders
     from mapkeeper.schema.jsonschema import SCHEMA_PATH, schema_text
 
     target = Path(args.out) if args.out else SCHEMA_PATH
@@ -133,6 +133,7 @@ def _schema(args: argparse.Namespace) -> int:
             raise CheckFailed(f"{target} is stale: run `mapkeeper schema`")
         printer.line(f"{target}: up to date")
         return 0
+    make_parent_folders(target)  # the CLI's output-path rule (fsutil)
     atomic_write_text(target, text)
     printer.line(f"wrote {target}")
     return 0

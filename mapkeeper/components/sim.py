@@ -560,7 +560,7 @@ class SimSlamToolbox:
         from mapkeeper.maps import OccupancyMap, save_map
 
         grid, res, origin = self.occupancy()
-        save_map(
+        saved = save_map(
             OccupancyMap(data=grid, resolution=res, origin=origin),
             Path(name),
             image_format="pgm",
@@ -568,5 +568,6 @@ class SimSlamToolbox:
             free_thresh=0.25,
             occupied_thresh=0.65,
             origin_digits=3,
-            warn=lambda text: log.debug("map_saver: %s", text),
         )
+        for text in saved.warnings:
+            log.debug("map_saver: %s", text)

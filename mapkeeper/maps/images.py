@@ -20,22 +20,101 @@ Known difference: Pillow reduces 16-bit RGB(A) PNGs to 8 bits per channel; Graph
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
 from mapkeeper.errors import MapFileError
+from mapkeeper.fsutil import NotRegularFile, open_regular
 
 __all__ = ["Raster", "read_raster", "scale_to_quantum"]
 
 QUANTUM_MAX = 65535
 
 # Header: magic, then width, height, maxval separated by whitespace and/or comment lines, then
-# exactly one whitespace byte before the raster (Netpbm's rule).
-_SEP = rb"(?:\s|#[^\n\r]*)+"
-_PNM_HEADER = re.compile(rb"\AP([2356])" + _SEP + rb"(\d+)" + _SEP + rb"(\d+)" + _SEP + rb"(\d+)\s", re.DOTALL)
+# exactly one whitespace byte before the raster (Netpbm's rule). Scanned with three simple
+# patterns in a loop: one regex for the whole header backtracks exponentially on a run of '#'.
+_WS = re.compile(rb"[ \t\n\r\v\f]*")
+_DIGITS = re.compile(rb"[0-9]*")
+_EOL = re.compile(rb"[\n\r]")
+_WHITESPACE = b" \t\n\r\v\f"
+# A header number longer than this is no real image (and int() of thousands of digits is slow
+# or refused): 10 digits hold every 32-bit size GraphicsMagick accepts.
+_MAX_HEADER_DIGITS = 10
+_BOMB_HINT = "over Pillow's decompression-bomb limit"
+
+
+@dataclass(frozen=True)
+class _PnmHeader:
+    kind: bytes  # b"2", b"3", b"5" or b"6"
+    width: int
+    height: int
+    maxval: int
+    end: int  # offset of the first raster byte
+
+
+def _match_end(pattern: re.Pattern[bytes], buf: bytes, pos: int) -> int:
+    """End of ``pattern`` (which matches the empty string) at ``pos``."""
+    m = pattern.match(buf, pos)
+    return m.end() if m is not None else pos
+
+
+def _pnm_header(buf: bytes, path: Path) -> _PnmHeader | None:
+    """The PNM header at the start of ``buf``; None when ``buf`` ends before the header does.
+
+    Raises MapFileError for a header that is malformed (bad magic, missing separator, a number
+    that is not one, a number with more than 10 digits).
+    """
+    if len(buf) < 2 or buf[:1] != b"P" or buf[1:2] not in (b"2", b"3", b"5", b"6"):
+        raise MapFileError("not a valid PGM/PPM header (magic, width, height, maxval)", path=path)
+    pos = 2
+    numbers: list[int] = []
+    for what in ("width", "height", "maxval"):
+        start = pos
+        while True:
+            pos = _match_end(_WS, buf, pos)
+            if buf[pos : pos + 1] != b"#":
+                break
+            eol = _EOL.search(buf, pos)
+            if eol is None:
+                return None
+            pos = eol.start()
+        if pos >= len(buf):
+            return None
+        if pos == start:
+            raise MapFileError(f"PNM header: no whitespace before the {what}", path=path)
+        end = _match_end(_DIGITS, buf, pos)
+        if end == len(buf):
+            return None
+        digits = buf[pos:end]
+        if not digits:
+            raise MapFileError(
+                f"PNM header: the {what} is not a number ({buf[pos : pos + 12]!r})",
+                path=path,
+            )
+        significant = digits.lstrip(b"0")
+        if len(significant) > _MAX_HEADER_DIGITS:
+            raise MapFileError(
+                f"PNM header: the {what} has {len(significant)} digits (not a real image size)",
+                path=path,
+            )
+        numbers.append(int(digits))
+        pos = end
+    if buf[pos] not in _WHITESPACE:
+        raise MapFileError("PNM header: the maxval must be followed by one whitespace byte", path=path)
+    return _PnmHeader(buf[1:2], numbers[0], numbers[1], numbers[2], pos + 1)
+
+
+def _truncated(h: _PnmHeader, need: str, have: str, *, path: Path) -> MapFileError:
+    return MapFileError(
+        f"truncated P{h.kind.decode()} image: header says {h.width}x{h.height} ({need}) "
+        f"but only {have} follow the header",
+        path=path,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,100 +162,93 @@ def scale_to_quantum(maxval: int) -> np.ndarray:
 def read_raster(path: Path) -> Raster:
     """Decode ``path`` (PNM by its magic bytes, anything else through Pillow).
 
-    Raises MapFileError naming the file for a missing, truncated or undecodable image.
+    Raises MapFileError naming the file for a missing, truncated, oversized or undecodable image,
+    and for a path that is not a regular file (a FIFO would block the reader forever).
+    Nothing is allocated for pixels before the file is known to hold them.
     """
     try:
-        with Path(path).open("rb") as f:
-            head = f.read(2)
+        with open_regular(path) as f:
+            head = f.read(_HEADER_READ)
+            if len(head) >= 2 and head[0:1] == b"P" and head[1:2] in b"2356":
+                return _read_pnm(f, head, Path(path))
+            f.seek(0)
+            return _read_pillow(f, Path(path))
     except FileNotFoundError:
         raise MapFileError("image file does not exist", path=path) from None
+    except NotRegularFile as exc:
+        raise MapFileError(f"image {exc.strerror}", path=path) from None
     except OSError as exc:
         raise MapFileError(f"cannot read image file: {exc.strerror or exc}", path=path) from None
-    if len(head) == 2 and head[0:1] == b"P" and head[1:2] in b"2356":
-        try:
-            return _read_pnm(Path(path))
-        except OSError as exc:
-            raise MapFileError(f"cannot read image file: {exc.strerror or exc}", path=path) from None
-    return _read_pillow(path)
 
 
-_HEADER_READ = 65536  # comment lines longer than this in a PNM header are not supported
+_HEADER_READ = 65536  # a PNM header longer than this (huge comment lines) is read with the whole file
 
 
-def _read_pnm(path: Path) -> Raster:
+def _read_pnm(f: BinaryIO, head: bytes, path: Path) -> Raster:
     """8-bit P5 read straight into a numpy array after its header; other PNM kinds via _parse_pnm."""
-    with path.open("rb") as f:
-        head = f.read(_HEADER_READ)
-        m = _PNM_HEADER.match(head)
-        if m is None or m.group(1) != b"5" or int(m.group(4)) > 255:
-            return _parse_pnm(head + f.read(), path)
-        width, height = int(m.group(2)), int(m.group(3))
-        if width <= 0 or height <= 0 or int(m.group(4)) < 1:
-            return _parse_pnm(head, path)
-        need = width * height
-        f.seek(m.end())
-        # numpy's allocation (huge pages for big arrays) filled by one read
-        samples = np.fromfile(f, dtype=np.uint8, count=need)
-        have = int(samples.size)
-    if have < need:
-        raise MapFileError(
-            f"truncated P5 image: header says {width}x{height} ({need} bytes of pixels) "
-            f"but only {have} bytes follow the header",
-            path=path,
-        )
-    maxval = int(m.group(4))
-    samples = samples.reshape(height, width)
-    if maxval != 255 and int(samples.max()) > maxval:
-        raise MapFileError(f"P5 image has a sample above its maxval {maxval}", path=path)
-    note = "" if maxval == 255 else f" maxval {maxval}"
-    return Raster(samples, None, maxval, f"PGM P5 8-bit gray{note}")
+    h = _pnm_header(head, path)
+    if h is None:  # the header goes on past the first read
+        return _parse_pnm(head + f.read(), path)
+    if h.kind != b"5" or h.maxval > 255 or h.width <= 0 or h.height <= 0 or h.maxval < 1:
+        return _parse_pnm(head + f.read(), path, h)
+    need = h.width * h.height
+    have = os.fstat(f.fileno()).st_size - h.end
+    if have < need:  # checked before numpy allocates the header's (maybe absurd) size
+        raise _truncated(h, f"{need} bytes of pixels", f"{max(have, 0)} bytes", path=path)
+    f.seek(h.end)
+    # numpy's allocation (huge pages for big arrays) filled by one read
+    samples = np.fromfile(f, dtype=np.uint8, count=need)
+    if int(samples.size) < need:  # the file shrank under us
+        raise _truncated(h, f"{need} bytes of pixels", f"{int(samples.size)} bytes", path=path)
+    samples = samples.reshape(h.height, h.width)
+    if h.maxval != 255 and int(samples.max()) > h.maxval:
+        raise MapFileError(f"P5 image has a sample above its maxval {h.maxval}", path=path)
+    note = "" if h.maxval == 255 else f" maxval {h.maxval}"
+    return Raster(samples, None, h.maxval, f"PGM P5 8-bit gray{note}")
 
 
-def _parse_pnm(buf: bytes, path: Path) -> Raster:
-    m = _PNM_HEADER.match(buf)
-    if m is None:
-        raise MapFileError("not a valid PGM/PPM header (magic, width, height, maxval)", path=path)
-    kind_digit = m.group(1)
-    width, height, maxval = int(m.group(2)), int(m.group(3)), int(m.group(4))
+def _parse_pnm(buf: bytes, path: Path, header: _PnmHeader | None = None) -> Raster:
+    h = header or _pnm_header(buf, path)
+    if h is None:
+        raise MapFileError("not a valid PGM/PPM header: the file ends inside it", path=path)
+    kind_digit, width, height, maxval = h.kind, h.width, h.height, h.maxval
     if width <= 0 or height <= 0:
         raise MapFileError(f"PNM header gives an empty image ({width}x{height})", path=path)
     if not 1 <= maxval <= QUANTUM_MAX:
         raise MapFileError(f"PNM maxval {maxval} is outside 1..65535", path=path)
     channels = 3 if kind_digit in b"36" else 1
     count = width * height * channels
-    start = m.end()
+    start = h.end
     magic = "P" + kind_digit.decode()
     if kind_digit in b"56":
         bytes_per_sample = 1 if maxval < 256 else 2
         need = count * bytes_per_sample
         have = len(buf) - start
         if have < need:
-            raise MapFileError(
-                f"truncated {magic} image: header says {width}x{height} ({need} bytes of pixels) "
-                f"but only {have} bytes follow the header",
-                path=path,
-            )
+            raise _truncated(h, f"{need} bytes of pixels", f"{have} bytes", path=path)
         dtype = np.dtype(np.uint8) if bytes_per_sample == 1 else np.dtype(">u2")
         samples = np.frombuffer(buf, dtype=dtype, count=count, offset=start)
         if bytes_per_sample == 2:
             samples = samples.astype(np.uint16)
     else:
+        # memory in proportion to the file, never to the header's claim
         tokens = buf[start:].split()
         if len(tokens) < count:
-            raise MapFileError(
-                f"truncated {magic} image: header says {width}x{height} ({count} samples) "
-                f"but only {len(tokens)} follow",
-                path=path,
-            )
+            raise _truncated(h, f"{count} samples", f"{len(tokens)} samples", path=path)
+        tokens = tokens[:count]
+        # a sample longer than 5 digits (after leading zeros) is above any maxval, and numpy
+        # cannot convert one beyond int64 at all
+        if any(len(t.lstrip(b"+-").lstrip(b"0")) > 5 for t in tokens):
+            raise MapFileError(f"{magic} image has a sample above its maxval {maxval}", path=path)
         try:
-            values = np.array(tokens[:count]).astype(np.int64)
-        except ValueError:
+            values = np.array(tokens).astype(np.int64)
+        except (ValueError, OverflowError):
             raise MapFileError(f"{magic} image has a sample that is not a number", path=path) from None
         if values.size and (values.min() < 0):
             raise MapFileError(f"{magic} image has a negative sample", path=path)
-        samples = values.astype(np.uint8 if maxval < 256 else np.uint16)
         if values.size and int(values.max()) > maxval:
             raise MapFileError(f"{magic} image has a sample above its maxval {maxval}", path=path)
+        samples = values.astype(np.uint8 if maxval < 256 else np.uint16)
     if kind_digit in b"56" and maxval not in (255, QUANTUM_MAX) and samples.size and int(samples.max()) > maxval:
         raise MapFileError(f"{magic} image has a sample above its maxval {maxval}", path=path)
     shape = (height, width) if channels == 1 else (height, width, 3)
@@ -188,17 +260,39 @@ def _parse_pnm(buf: bytes, path: Path) -> Raster:
     )
 
 
-def _read_pillow(path: Path) -> Raster:
+def _read_pillow(f: BinaryIO, path: Path) -> Raster:
+    """Decode through Pillow; images over its decompression-bomb limit are refused before decoding.
+
+    Pillow only warns between 1x and 2x ``Image.MAX_IMAGE_PIXELS`` (89.5 M pixels by default)
+    and raises above; both are refused here, so a tiny compressed file that claims a huge size
+    never reaches the decoder's allocation. (PGM is read by mapkeeper's own parser: its pixels
+    must really be in the file, so no such limit applies there.)
+    """
+    import warnings
+
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as im:
-            im.load()
-            return _from_pillow(im, path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(f) as im:
+                im.load()
+                return _from_pillow(im, path)
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        limit = Image.MAX_IMAGE_PIXELS
+        raise MapFileError(
+            f"image {_bomb_size(exc)}is {_BOMB_HINT} of {limit} pixels: refused before decoding", path=path
+        ) from None
     except UnidentifiedImageError:
         raise MapFileError("not an image format that can be read (PGM, PNG, BMP, ...)", path=path) from None
-    except (OSError, SyntaxError, ValueError, EOFError) as exc:
+    except (OSError, SyntaxError, ValueError, EOFError, MemoryError) as exc:
         raise MapFileError(f"cannot decode image (truncated or corrupt?): {exc}", path=path) from None
+
+
+def _bomb_size(exc: Exception) -> str:
+    """'(W x H pixels) ' from Pillow's bomb message when it names the size, else ''."""
+    m = re.search(r"Image size \((\d+) pixels\)", str(exc))
+    return f"({int(m.group(1))} pixels) " if m else ""
 
 
 def _from_pillow(im: object, path: Path) -> Raster:

@@ -18,15 +18,21 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
 from mapkeeper.errors import MapFileError
-from mapkeeper.fsutil import atomic_write_bytes, atomic_write_text
+from mapkeeper.fsutil import (
+    NotRegularFile,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_output_path,
+    make_parent_folders,
+    open_regular,
+)
 from mapkeeper.maps.images import QUANTUM_MAX, Raster, read_raster, scale_to_quantum
 
 __all__ = [
@@ -36,6 +42,7 @@ __all__ = [
     "MapMode",
     "MapYaml",
     "OccupancyMap",
+    "SavedMap",
     "cells_from_raster",
     "encode_image",
     "format_yaml",
@@ -54,7 +61,6 @@ _FLOAT = re.compile(r"\A[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\Z")
 _INF = {".inf", ".Inf", ".INF", "+.inf", "+.Inf", "+.INF"}
 _NINF = {"-.inf", "-.Inf", "-.INF"}
 _NAN = {".nan", ".NaN", ".NAN"}
-_INT = re.compile(r"\A[-+]?\d+\Z")
 _TRUE = {"y", "Y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON"}
 _FALSE = {"n", "N", "no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF"}
 
@@ -74,6 +80,8 @@ class MapYaml:
     free_thresh: float
     mode: MapMode
     unknown_keys: tuple[str, ...] = ()
+    # keys given more than once, with every line they are on: map_server uses the first
+    repeated_keys: tuple[tuple[str, tuple[int, ...]], ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +111,7 @@ class OccupancyMap:
     has_alpha: bool = False
     unknown_keys: tuple[str, ...] = ()
     origin_text: tuple[str, str, str] | None = None
+    repeated_keys: tuple[tuple[str, tuple[int, ...]], ...] = ()
 
     @property
     def width(self) -> int:
@@ -152,16 +161,106 @@ def _err(path: Path, key: str, reason: str) -> MapFileError:
     return MapFileError(f"{key}: {reason}", path=path)
 
 
-def _as_string(doc: dict[str, Any], key: str, path: Path) -> str:
+class _Compound:
+    """A YAML sequence or mapping where map_server wants a scalar (never built further)."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+
+
+# A YAML value as map_server sees it: a scalar's text, None for a null, a list of such values
+# (one level, for `origin`), or a _Compound. Nothing deeper is ever constructed, so an alias bomb
+# in a map YAML costs what its text costs.
+_Value = str | list["str | _Compound | None"] | _Compound | None
+_NULL_TAG = "tag:mapkeeper,2024:null"
+
+
+def _yaml_loader() -> type:
+    """PyYAML's base loader (libyaml's when present) that marks yaml-cpp's nulls.
+
+    yaml-cpp 0.7 reads an untagged plain scalar that is empty, ``~``, ``null``, ``Null`` or
+    ``NULL`` as a Null node (src/singledocparser.cpp:97-101, src/null.cpp:5-8), and ``as<T>()``
+    of a Null fails for every T map_server asks for; everything else stays text.
+    """
+    import yaml
+
+    base = getattr(yaml, "CBaseLoader", yaml.BaseLoader)
+
+    class Loader(base):  # type: ignore[misc, valid-type]
+        pass
+
+    Loader.add_implicit_resolver(_NULL_TAG, re.compile(r"^(?:~|null|Null|NULL|)$"), ["~", "n", "N", ""])
+    return Loader
+
+
+def _shallow(node: Any) -> _Value:
+    import yaml
+
+    if isinstance(node, yaml.ScalarNode):
+        return None if node.tag == _NULL_TAG else str(node.value)
+    if isinstance(node, yaml.SequenceNode):
+        return [
+            (None if item.tag == _NULL_TAG else str(item.value))
+            if isinstance(item, yaml.ScalarNode)
+            else _Compound("list" if isinstance(item, yaml.SequenceNode) else "mapping")
+            for item in node.value
+        ]
+    return _Compound("mapping")
+
+
+def _kind(value: _Value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, list):
+        return "list"
+    return value.kind if isinstance(value, _Compound) else "scalar"
+
+
+def _top_level(text: str, path: Path) -> tuple[dict[str, _Value], dict[str, list[int]], list[str]]:
+    """The map YAML's top-level keys the way yaml-cpp 0.7 indexes them, without building values.
+
+    Returns (first value of each key, key -> every line it appears on when more than once,
+    keys that are not scalars). yaml-cpp keeps every pair of a mapping in order
+    (src/node_data.cpp:192-206, 282-283: ``insert_map_pair`` appends) and ``node[key]`` returns
+    the FIRST pair whose key equals (include/yaml-cpp/node/detail/impl.h:118-140 const,
+    142-170 non-const: ``std::find_if`` from the front): map_server uses a repeated key's first
+    value, and so does mapkeeper, with a warning (checked against libyaml-cpp 0.7.0 itself).
+    """
+    import yaml
+
+    try:
+        root = yaml.compose(text, Loader=_yaml_loader())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        raise MapFileError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path, line=line) from None
+    if not isinstance(root, yaml.MappingNode):
+        raise MapFileError("a map YAML must be a mapping with image, resolution, origin, ...", path=path)
+    doc: dict[str, _Value] = {}
+    lines: dict[str, list[int]] = {}
+    odd: list[str] = []
+    for key_node, value_node in root.value:
+        line = key_node.start_mark.line + 1
+        if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == _NULL_TAG:
+            odd.append(f"(a {_kind(_shallow(key_node))} as a key, line {line})")
+            continue
+        key = str(key_node.value)
+        lines.setdefault(key, []).append(line)
+        if key not in doc:
+            doc[key] = _shallow(value_node)
+    return doc, {k: v for k, v in lines.items() if len(v) > 1}, odd
+
+
+def _as_string(doc: dict[str, _Value], key: str, path: Path) -> str:
     if key not in doc:
         raise _err(path, key, "missing (map_server requires it)")
     value = doc[key]
     if not isinstance(value, str):
-        raise _err(path, key, f"must be a scalar, not a {'list' if isinstance(value, list) else 'mapping'}")
+        raise _err(path, key, f"must be a scalar, not a {_kind(value)}")
     return value
 
 
-def _as_double(doc: dict[str, Any], key: str, path: Path) -> float:
+def _as_double(doc: dict[str, _Value], key: str, path: Path) -> float:
     return _scalar_double(_as_string(doc, key, path), key, path)
 
 
@@ -174,44 +273,81 @@ def _scalar_double(text: str, key: str, path: Path) -> float:
         return -math.inf
     if text in _NAN:
         return math.nan
-    raise _err(path, key, f"{text!r} is not a number")
+    raise _err(path, key, f"{_show(text)} is not a number")
+
+
+def _show(text: str, limit: int = 40) -> str:
+    """A scalar quoted for an error line, cut when it is long (a 5000-digit value stays one line)."""
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}... ({len(text)} characters)"
+
+
+_INT32 = (-(2**31), 2**31 - 1)
+# yaml-cpp's convert<int> (include/yaml-cpp/node/convert.h:140-176): istream >> int with the
+# base unset (0x.. hex, 0.. octal, else decimal), the whole scalar consumed but trailing blanks.
+_CPP_INT = re.compile(r"\A([-+]?)(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)[ \t\n\v\f\r]*\Z")
+
+
+def _cpp_int(text: str) -> int | None:
+    """``as<int>()`` of ``text`` as yaml-cpp 0.7 / libstdc++ read it; None when it fails."""
+    m = _CPP_INT.match(text)
+    if m is None:
+        return None
+    sign, digits = m.groups()
+    if len(digits.lstrip("0xX")) > 11:  # beyond int32 in any base; never int() thousands of digits
+        return None
+    if digits[:2] in ("0x", "0X"):
+        value = int(digits[2:], 16)
+    elif digits.startswith("0"):
+        value = int(digits, 8)
+    else:
+        value = int(digits)
+    value = -value if sign == "-" else value
+    return value if _INT32[0] <= value <= _INT32[1] else None
+
+
+def _read_text(path: Path) -> str:
+    """The map YAML's text; refuses what is not a regular file (a FIFO would hang the reader)."""
+    try:
+        with open_regular(path) as f:
+            data = f.read()
+    except FileNotFoundError:
+        raise MapFileError("map YAML does not exist", path=path) from None
+    except NotRegularFile as exc:
+        if exc.kind == "folder":
+            raise MapFileError("is a folder, not a map YAML", path=path) from None
+        raise MapFileError(f"map YAML {exc.strerror}", path=path) from None
+    except OSError as exc:
+        raise MapFileError(f"cannot read map YAML: {exc.strerror or exc}", path=path) from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        reason = f"not UTF-8 text ({exc.reason} at byte {exc.start})"
+        raise MapFileError(f"cannot read map YAML: {reason}", path=path) from None
 
 
 def read_map_yaml(yaml_path: Path | str) -> MapYaml:
     """Parse and check a map_server YAML the way ``loadMapYaml`` does (plus three sanity checks).
 
-    Every scalar is read as text and converted like yaml-cpp's ``as<T>()`` (PyYAML's BaseLoader),
-    so ``resolution: 5e-2`` or ``negate: yes`` mean what they mean to Nav2. Beyond Nav2, a
-    non-finite or non-positive resolution, non-finite origin, thresholds outside 0..1 or
-    ``free_thresh`` above ``occupied_thresh`` are rejected: map_server would load such a map and
-    publish nonsense.
+    Every scalar is read as text and converted like yaml-cpp's ``as<T>()``, so
+    ``resolution: 5e-2`` or ``negate: yes`` mean what they mean to Nav2, a key given twice
+    means its first value (see :func:`_top_level`), and a null (``~``, empty) is refused where
+    map_server needs a value. Beyond Nav2, a non-finite or non-positive resolution, non-finite
+    origin, thresholds outside 0..1 or ``free_thresh`` above ``occupied_thresh`` are rejected:
+    map_server would load such a map and publish nonsense; and an image name with a NUL
+    character is refused (no file can have that name; map_server would open the name cut there).
     """
-    import yaml
-
     if str(yaml_path) == "":
         raise MapFileError("map YAML file name is empty")
     path = Path(yaml_path)
-    if path.is_dir():
-        raise MapFileError("is a folder, not a map YAML", path=path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapFileError("map YAML does not exist", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapFileError(f"cannot read map YAML: {exc}", path=path) from None
-    try:
-        # BaseLoader builds only str/list/dict (yaml-cpp's view); libyaml's C version when present
-        doc = yaml.load(text, Loader=getattr(yaml, "CBaseLoader", yaml.BaseLoader))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        raise MapFileError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path, line=line) from None
-    if not isinstance(doc, dict):
-        raise MapFileError("a map YAML must be a mapping with image, resolution, origin, ...", path=path)
+    doc, repeated, odd_keys = _top_level(_read_text(path), path)
 
     image_text = _as_string(doc, "image", path)
     if image_text == "":
         raise _err(path, "image", "the image tag is empty")
+    if "\0" in image_text:
+        raise _err(path, "image", f"{_show(image_text)} contains a NUL character: no file has that name")
     image = Path(image_text) if image_text.startswith("/") else path.parent / image_text
 
     resolution = _as_double(doc, "resolution", path)
@@ -223,33 +359,35 @@ def read_map_yaml(yaml_path: Path | str) -> MapYaml:
     origin_raw = doc["origin"]
     if not isinstance(origin_raw, list) or not all(isinstance(v, str) for v in origin_raw):
         raise _err(path, "origin", "must be a list of 3 numbers [x, y, yaw]")
-    if len(origin_raw) != 3:
-        raise _err(path, "origin", f"value of the 'origin' tag should have 3 elements, not {len(origin_raw)}")
-    origin = tuple(_scalar_double(v, "origin", path) for v in origin_raw)
+    texts = [v for v in origin_raw if isinstance(v, str)]
+    if len(texts) != 3:
+        raise _err(path, "origin", f"value of the 'origin' tag should have 3 elements, not {len(texts)}")
+    origin = tuple(_scalar_double(v, "origin", path) for v in texts)
     if not all(math.isfinite(v) for v in origin):
         raise _err(path, "origin", f"{list(origin)} must be finite numbers")
 
     free_thresh = _as_double(doc, "free_thresh", path)
     occupied_thresh = _as_double(doc, "occupied_thresh", path)
 
-    mode_text = doc.get("mode")
     mode: MapMode
-    if mode_text is None:
+    if "mode" not in doc:  # map_io.cpp:176-178: an absent mode is trinary (a null one is not)
         mode = "trinary"
-    elif mode_text in ("trinary", "scale", "raw"):
-        mode = mode_text
     else:
-        raise _err(path, "mode", f"{mode_text!r} is not one of trinary, scale, raw (map_server refuses it)")
+        mode_text = _as_string(doc, "mode", path)
+        if mode_text not in ("trinary", "scale", "raw"):
+            raise _err(path, "mode", f"{_show(mode_text)} is not one of trinary, scale, raw (map_server refuses it)")
+        mode = mode_text  # type: ignore[assignment]
 
     negate_text = _as_string(doc, "negate", path)
-    if _INT.match(negate_text):
-        negate = int(negate_text) != 0
+    number = _cpp_int(negate_text)
+    if number is not None:  # map_io.cpp:182-186: as<int>, then as<bool>
+        negate = number != 0
     elif negate_text in _TRUE:
         negate = True
     elif negate_text in _FALSE:
         negate = False
     else:
-        raise _err(path, "negate", f"{negate_text!r} is neither an integer nor a boolean")
+        raise _err(path, "negate", f"{_show(negate_text)} is neither a 32-bit integer nor a boolean")
 
     for key, value in (("free_thresh", free_thresh), ("occupied_thresh", occupied_thresh)):
         if not 0.0 <= value <= 1.0:
@@ -261,19 +399,20 @@ def read_map_yaml(yaml_path: Path | str) -> MapYaml:
             f"{free_thresh} must be below occupied_thresh {occupied_thresh} (thresholds out of order)",
         )
 
-    unknown = tuple(str(k) for k in doc if k not in KNOWN_KEYS)
+    unknown = tuple(k for k in doc if k not in KNOWN_KEYS) + tuple(odd_keys)
     return MapYaml(
         path=path,
         image=image,
         image_text=image_text,
         resolution=resolution,
         origin=(origin[0], origin[1], origin[2]),
-        origin_text=(origin_raw[0], origin_raw[1], origin_raw[2]),
+        origin_text=(texts[0], texts[1], texts[2]),
         negate=negate,
         occupied_thresh=occupied_thresh,
         free_thresh=free_thresh,
         mode=mode,
         unknown_keys=unknown,
+        repeated_keys=tuple((k, tuple(v)) for k, v in repeated.items()),
     )
 
 
@@ -423,6 +562,7 @@ def load_map(yaml_path: Path | str) -> OccupancyMap:
         has_alpha=raster.alpha is not None,
         unknown_keys=meta.unknown_keys,
         origin_text=meta.origin_text,
+        repeated_keys=meta.repeated_keys,
     )
 
 
@@ -526,18 +666,43 @@ def encode_image(
     return out.getvalue()
 
 
-def save_warnings(m: OccupancyMap, mode: MapMode, image_format: str, free_thresh: float) -> list[str]:
-    """What is wrong with saving ``m`` this way (for the caller to print)."""
+def save_warnings(
+    m: OccupancyMap, mode: MapMode, image_format: str, free_thresh: float, occupied_thresh: float = 0.65
+) -> list[str]:
+    """What is lost or misread when ``m`` is saved this way (the caller decides how to show it)."""
     out: list[str] = []
-    unknown = int(np.count_nonzero((m.data < 0) | (m.data > 100)))
+    d = m.data
+    unknown = int(np.count_nonzero((d < 0) | (d > 100)))
     if mode == "trinary" and unknown and free_thresh > 1.0 - 205.0 / 255.0:
         out.append(
             f"free_thresh {free_thresh:g} with {unknown} unknown cells: map_server reloads the 205 "
             f"they are written as (occ {1 - 205 / 255:.3f} < {free_thresh:g}) as FREE; use 0.196"
         )
+    partial = (d > 0) & (d < 100)
+    n_partial = int(np.count_nonzero(partial))
+    if mode == "trinary" and n_partial:
+        # encode_image's trinary rule: <= free -> 254 (free), >= occupied -> 0, between -> 205
+        as_free = int(np.count_nonzero(partial & (d <= int(np.rint(free_thresh * 100.0)))))
+        as_occupied = int(np.count_nonzero(partial & (d >= int(np.rint(occupied_thresh * 100.0)))))
+        out.append(
+            f"{n_partial} cells hold values between 0 and 100 (a scale or raw map: costs, speed limits); "
+            f"trinary collapses them to free ({as_free}), occupied ({as_occupied}) or unknown "
+            f"({n_partial - as_free - as_occupied}); mode raw keeps every value (map convert --mode raw)"
+        )
     if mode == "scale" and image_format == "pgm" and unknown:
         out.append("scale mode needs transparency for unknown cells, which PGM cannot hold; use png")
     return out
+
+
+class SavedMap(NamedTuple):
+    """What :func:`save_map` wrote, and what the caller should tell the user about it."""
+
+    yaml_path: Path
+    image_path: Path
+    warnings: tuple[str, ...]
+
+
+MAX_ORIGIN_DIGITS = 17  # a double's every significant digit
 
 
 def save_map(
@@ -549,13 +714,16 @@ def save_map(
     free_thresh: float = 0.196,
     occupied_thresh: float = 0.65,
     origin_digits: int | None = None,
-    warn: Callable[[str], None] | None = None,
-) -> tuple[Path, Path]:
+    make_parents: bool = False,
+) -> SavedMap:
     """Write ``base.yaml`` + ``base.<image_format>`` like map_saver, each atomically.
 
     ``origin_digits=3`` reproduces map_saver's 3-significant-digit YAML numbers; the default
-    writes the exact values. Warnings (205-reads-as-free, scale in PGM) go to ``warn``
-    (default: the printer's stderr warning). Raises MapFileError on thresholds map_saver refuses.
+    writes the exact values. Prints nothing: warnings (205 read as free, partial cells collapsed
+    by trinary, scale in PGM) come back in :attr:`SavedMap.warnings`, each prefixed with
+    ``base``. Raises MapFileError, before writing anything, on thresholds map_saver refuses,
+    a bad digit count, or output paths onto a folder or (unless ``make_parents``: then the missing
+    folders are created just before the first write) into a missing folder.
     """
     base = Path(base)
     if image_format not in ("pgm", "png"):
@@ -568,17 +736,13 @@ def save_map(
             "0 <= free < occupied <= 1 (map_saver refuses them)",
             path=base,
         )
-    if not base.parent.is_dir():
-        raise MapFileError("folder does not exist", path=base.parent)
-    report = warn
-    if report is None:
-        from mapkeeper import printer
-
-        report = printer.warn
-    for text in save_warnings(m, mode, image_format, free_thresh):
-        report(f"{base}: {text}")
+    if origin_digits is not None and not 1 <= origin_digits <= MAX_ORIGIN_DIGITS:
+        raise MapFileError(f"origin digits {origin_digits} must be 1..{MAX_ORIGIN_DIGITS}", path=base)
     image_path = base.with_name(base.name + "." + image_format)
     yaml_path = base.with_name(base.name + ".yaml")
+    for target in (image_path, yaml_path):
+        check_output_path(target, make_parents=make_parents)
+    warnings = tuple(f"{base}: {text}" for text in save_warnings(m, mode, image_format, free_thresh, occupied_thresh))
     image_bytes = encode_image(m, image_format, mode, free_thresh, occupied_thresh)
     yaml_text = format_yaml(
         image_path.name,
@@ -589,6 +753,8 @@ def save_map(
         free_thresh=free_thresh,
         origin_digits=origin_digits,
     )
+    if make_parents:
+        make_parent_folders(image_path)
     atomic_write_bytes(image_path, image_bytes)
     atomic_write_text(yaml_path, yaml_text)
-    return yaml_path, image_path
+    return SavedMap(yaml_path, image_path, warnings)

@@ -28,8 +28,9 @@ from typing import Literal, cast
 import numpy as np
 
 from mapkeeper.errors import MapFileError
-from mapkeeper.fsutil import atomic_write_bytes, atomic_write_text
+from mapkeeper.fsutil import atomic_write_bytes, atomic_write_text, check_output_path, make_parent_folders
 from mapkeeper.maps.io import OccupancyMap, format_yaml
+from mapkeeper.maps.maskfilter import check_applied, lattice_differences
 
 __all__ = [
     "KeepoutResult",
@@ -40,6 +41,7 @@ __all__ = [
     "flood_fill",
     "free_cells",
     "installed_mask_name",
+    "lattice_problems",
     "make_keepout",
     "mask_paths",
     "mask_pixels",
@@ -51,7 +53,6 @@ __all__ = [
 FreeRule = Literal["pixel", "nav2"]
 KEEPOUT_PIXEL = 0
 ALLOWED_PIXEL = 254
-LATTICE_TOLERANCE_CELLS = 1e-3
 
 
 @dataclass(frozen=True)
@@ -239,8 +240,13 @@ def write_mask(
     *,
     options: MaskOptions | None = None,
     comment: str = "",
+    make_parents: bool = False,
 ) -> tuple[Path, Path]:
-    """Write the mask PGM + YAML (atomically) for map ``m``; the image is named after the YAML."""
+    """Write the mask PGM + YAML (atomically) for map ``m``; the image is named after the YAML.
+
+    Output paths are checked before anything is written; ``make_parents`` creates missing folders
+    (the CLI's output-path rule), else a missing folder is refused.
+    """
     opts = options or MaskOptions()
     if allowed.shape != m.data.shape:
         raise ValueError(f"mask shape {allowed.shape} is not the map's {m.data.shape}")
@@ -259,7 +265,11 @@ def write_mask(
     )
     if opts.negate:
         text = text.replace("\nnegate: 0\n", "\nnegate: 1\n")
+    for target in (pgm_path, yaml_path):
+        check_output_path(target, make_parents=make_parents)
     image = _mask_pgm(allowed, *mask_pixels(opts))
+    if make_parents:
+        make_parent_folders(pgm_path)
     # atomic_write_bytes only takes a memoryview of the buffer: no 1-byte-per-cell copy to bytes
     atomic_write_bytes(pgm_path, cast(bytes, image))
     atomic_write_text(yaml_path, text + "\n")
@@ -278,51 +288,19 @@ def _lattice_offset(mask: OccupancyMap, m: OccupancyMap) -> tuple[float, float]:
 
 
 def check_mask(mask: OccupancyMap, m: OccupancyMap) -> list[str]:
-    """Every reason ``mask`` does not fit map ``m`` for Nav2's KeepoutFilter; empty when it fits."""
-    problems: list[str] = []
-    if not math.isclose(mask.resolution, m.resolution, rel_tol=1e-9, abs_tol=0.0):
-        problems.append(f"resolution {mask.resolution:g} differs from the map's {m.resolution:g}")
-    if mask.origin[2] != 0.0:
-        problems.append(f"mask origin yaw {mask.origin[2]:g} is not 0")
-    if m.origin[2] != 0.0:
-        problems.append(f"map origin yaw {m.origin[2]:g} is not 0")
-    if problems:
-        return problems
-    dx, dy = _lattice_offset(mask, m)
-    off = [(axis, v) for axis, v in (("x", dx), ("y", dy)) if abs(v - round(v)) > LATTICE_TOLERANCE_CELLS]
-    for axis, v in off:
-        metres = (v - round(v)) * m.resolution
-        problems.append(
-            f"origin {axis} is off the map's cell lattice by {metres:+.4f} m ({v - round(v):+.3f} cells): "
-            "every mask cell straddles two map cells"
-        )
+    """Every reason ``mask`` fails map ``m`` as Nav2's KeepoutFilter applies it; empty when it does its job.
 
-    # coverage: mask extent [dx, dx + mw) x [dy, dy + mh) must hold the map's [0, w) x [0, h)
-    def amount(v: float, what: str) -> str:
-        return f"{round(v, 3):g} {what}"
+    The full report (coverage, warnings such as a lattice other than the map's, which Nav2
+    samples anyway) is :func:`mapkeeper.maps.maskfilter.check_applied`; these are its problems.
+    """
+    return check_applied(mask, m).problems
 
-    gaps = []
-    right = m.width - (dx + mask.width)
-    top = m.height - (dy + mask.height)
-    for gap, what in (
-        (dx, "columns on the left (west)"),
-        (dy, "rows at the bottom (south)"),
-        (right, "columns on the right (east)"),
-        (top, "rows at the top (north)"),
-    ):
-        if gap > LATTICE_TOLERANCE_CELLS:
-            gaps.append(amount(gap, what))
-    if gaps:
-        tol = LATTICE_TOLERANCE_CELLS
-        cols = max(0, min(m.width, math.floor(dx + mask.width + tol)) - max(0, math.ceil(dx - tol)))
-        rows = max(0, min(m.height, math.floor(dy + mask.height + tol)) - max(0, math.ceil(dy - tol)))
-        outside = m.width * m.height - cols * rows
-        problems.append(
-            f"mask ({mask.width}x{mask.height}) does not cover the map ({m.width}x{m.height}): missing "
-            + ", ".join(gaps)
-            + f"; {outside} map cells are not fully inside the mask and Nav2 leaves them unconstrained"
-        )
-    return problems
+
+def lattice_problems(mask: OccupancyMap, m: OccupancyMap) -> list[str]:
+    """Why ``mask`` is not on ``m``'s unrotated cell lattice: what carrying it cell by cell (fit) needs."""
+    yaws = (("mask", mask.origin[2]), ("map", m.origin[2]))
+    problems = [f"{which} origin yaw {yaw:g} is not 0" for which, yaw in yaws if yaw != 0.0]
+    return problems + lattice_differences(mask, m)
 
 
 @dataclass(frozen=True, eq=False)
@@ -337,9 +315,11 @@ class MaskFit:
 
 def _old_allowed_on_map(mask: OccupancyMap, m: OccupancyMap) -> tuple[np.ndarray, np.ndarray]:
     """(allowed, inside): the old mask's allowed cells and its extent, both on the map's grid (grid order)."""
-    problems = [p for p in check_mask(mask, m) if "does not cover" not in p]
+    problems = lattice_problems(mask, m)
     if problems:
-        raise MapFileError("cannot carry the mask onto this map: " + "; ".join(problems), path=mask.yaml_path)
+        raise MapFileError(
+            "cannot carry the mask onto this map cell by cell: " + "; ".join(problems), path=mask.yaml_path
+        )
     dx, dy = (round(v) for v in _lattice_offset(mask, m))
     allowed = np.zeros(m.data.shape, dtype=bool)
     inside = np.zeros(m.data.shape, dtype=bool)

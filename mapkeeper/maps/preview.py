@@ -1,5 +1,6 @@
-"""Map pictures: free / occupied / unknown in the usual greys, keepout in translucent red, poses as
-arrows, a 1 m scale bar and the map frame's origin axes.
+"""Map pictures: free / occupied / unknown in the usual greys, keepout in translucent red (as Nav2's
+KeepoutFilter applies the mask: see maskfilter), free space the mask leaves unconstrained in
+amber, poses as arrows, a 1 m scale bar and the map frame's origin axes.
 
 Small maps are enlarged by an integer factor (nearest neighbour, every cell a crisp square);
 large ones are reduced by an integer factor with "occupied wins, then free, then unknown" per
@@ -16,8 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mapkeeper.errors import MapFileError
-from mapkeeper.fsutil import atomic_write_bytes
+from mapkeeper.fsutil import atomic_write_bytes, check_output_path, make_parent_folders
 from mapkeeper.maps.io import OccupancyMap
 
 __all__ = ["COLORS", "Rendering", "render_map", "render_map_png"]
@@ -27,12 +27,14 @@ COLORS = {
     "occupied": (0, 0, 0),
     "unknown": (205, 205, 205),
     "keepout": (220, 0, 0),
+    "unconstrained": (255, 170, 0),  # free map cells a keepout mask says nothing about
     "home": (0, 160, 0),
     "pose": (0, 90, 255),
     "x_axis": (230, 0, 0),
     "y_axis": (0, 170, 0),
 }
 KEEPOUT_ALPHA = 0.45
+LOOSE_ALPHA = 0.35
 MAX_UPSCALE = 8
 
 
@@ -73,21 +75,18 @@ def _reduce(flags: np.ndarray, f: int) -> np.ndarray:
     return np.asarray(flags.reshape(hp // f, f, wp // f, f).any(axis=(1, 3)))
 
 
-def _mask_keepout_on_map(mask: OccupancyMap, m: OccupancyMap) -> np.ndarray:
-    """Lethal mask cells placed on the map's grid (image order); mask must share the lattice."""
-    from mapkeeper.maps.keepout import check_mask
+def _mask_on_map(mask: OccupancyMap, m: OccupancyMap) -> tuple[np.ndarray, np.ndarray]:
+    """(lethal, unconstrained free) map cells in image order, the mask applied as KeepoutFilter does.
 
-    problems = [p for p in check_mask(mask, m) if "does not cover" not in p]
-    if problems:
-        raise MapFileError("cannot overlay this mask on the map: " + "; ".join(problems), path=mask.yaml_path)
-    dx = round((mask.origin[0] - m.origin[0]) / m.resolution)
-    dy = round((mask.origin[1] - m.origin[1]) / m.resolution)
-    lethal = np.zeros(m.data.shape, dtype=bool)  # grid order
-    r0, r1 = max(0, dy), min(m.height, dy + mask.height)
-    c0, c1 = max(0, dx), min(m.width, dx + mask.width)
-    if r0 < r1 and c0 < c1:
-        lethal[r0:r1, c0:c1] = mask.data[r0 - dy : r1 - dy, c0 - dx : c1 - dx] == 100
-    return np.ascontiguousarray(lethal[::-1])
+    Any mask is drawn (another resolution or an offset lattice too): what is red is what Nav2
+    makes lethal, what is amber is free map space the mask says nothing about.
+    """
+    from mapkeeper.maps.maskfilter import apply_mask
+
+    applied = apply_mask(mask, m)
+    lethal = applied.keepout()[::-1]
+    loose = (applied.unconstrained() & (m.data == 0))[::-1]
+    return np.ascontiguousarray(lethal), np.ascontiguousarray(loose)
 
 
 def render_map(
@@ -109,23 +108,28 @@ def render_map(
         down = math.ceil(longest / max_size)
     cls = _classes(m)
     d = m.image_order()
+    keep = loose = np.zeros((0, 0), dtype=bool)
     if down > 1:
         occ = _reduce(cls == 1, down)
         free = _reduce(cls == 0, down) & ~occ
         grey = np.full(occ.shape, COLORS["unknown"][0], dtype=np.uint8)
         grey[free] = COLORS["free"][0]
         grey[occ] = COLORS["occupied"][0]
-        keep = _reduce(_mask_keepout_on_map(mask, m), down) if mask is not None else None
+        if mask is not None:
+            keep, loose = (_reduce(a, down) for a in _mask_on_map(mask, m))
+            loose &= ~keep
     else:
         lut = np.full(256, COLORS["unknown"][0], dtype=np.uint8)
         levels = np.arange(0, 101)
         lut[levels] = np.rint(254.0 * (1.0 - levels / 100.0)).astype(np.uint8)  # partial cells: grey ramp
         grey = lut[d.astype(np.uint8)]  # -1 wraps to 255 -> unknown grey
-        keep = _mask_keepout_on_map(mask, m) if mask is not None else None
+        if mask is not None:
+            keep, loose = _mask_on_map(mask, m)
     rgb = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
-    if keep is not None:
-        red = np.array(COLORS["keepout"], dtype=np.float32)
-        rgb[keep] = rgb[keep] * (1.0 - KEEPOUT_ALPHA) + red * KEEPOUT_ALPHA
+    if mask is not None:
+        for cells, name, alpha in ((keep, "keepout", KEEPOUT_ALPHA), (loose, "unconstrained", LOOSE_ALPHA)):
+            tint = np.array(COLORS[name], dtype=np.float32)
+            rgb[cells] = rgb[cells] * (1.0 - alpha) + tint * alpha
     img8 = np.rint(rgb).astype(np.uint8)
     if up > 1:
         img8 = np.repeat(np.repeat(img8, up, axis=0), up, axis=1)
@@ -179,8 +183,13 @@ def render_map_png(
     mask: OccupancyMap | None = None,
     poses: Sequence[tuple[float, float, float]] = (),
     max_size: int = 1600,
+    make_parents: bool = False,
 ) -> tuple[int, int]:
-    """Render ``m`` (see :func:`render_map`) and write it to ``out`` as PNG; returns (width, height)."""
+    """Render ``m`` (see :func:`render_map`) and write it to ``out`` as PNG; returns (width, height).
+
+    ``make_parents`` creates the missing folders of ``out`` (the CLI's output-path rule).
+    """
+    check_output_path(Path(out), make_parents=make_parents)
     import io
 
     from PIL import Image
@@ -189,7 +198,7 @@ def render_map_png(
     assert isinstance(r.image, Image.Image)
     buf = io.BytesIO()
     r.image.save(buf, format="PNG")
-    if not Path(out).parent.is_dir():
-        raise MapFileError("folder does not exist", path=Path(out).parent)
+    if make_parents:
+        make_parent_folders(Path(out))
     atomic_write_bytes(Path(out), buf.getvalue(), durable=False)
     return r.image.size

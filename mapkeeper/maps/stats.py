@@ -15,7 +15,7 @@ import numpy as np
 
 from mapkeeper.maps.io import OccupancyMap, _cells_from_qsum
 
-__all__ = ["MapStats", "format_summary", "map_stats", "map_warnings"]
+__all__ = ["MapStats", "format_summary", "human", "map_stats", "map_warnings"]
 
 UNKNOWN_205_OCC = 1.0 - 205.0 / 255.0  # what map_server computes for map_saver's unknown grey
 
@@ -96,6 +96,17 @@ def _histogram(pixels: np.ndarray) -> np.ndarray:
     return np.asarray(img.histogram(), dtype=np.int64)
 
 
+def human(v: float, decimals: int = 2) -> str:
+    """A measured number for people: rounded to ``decimals``, no trailing zeros (35300.46, 19.36, 20).
+
+    Areas (m2) and lengths (m) in human output go through here; JSON keeps the exact values.
+    """
+    s = f"{v:.{decimals}f}"
+    if "." in s:
+        s = s.rstrip("0").rstrip(".")
+    return "0" if s == "-0" else s
+
+
 def _metres(v: float) -> str:
     s = f"{v:.2f}".rstrip("0")
     return s + "0" if s.endswith(".") else s
@@ -158,4 +169,10 @@ def map_warnings(m: OccupancyMap) -> list[str]:
         )
     if m.unknown_keys:
         out.append("unknown YAML keys (map_server ignores them): " + ", ".join(m.unknown_keys))
+    for key, lines in m.repeated_keys:
+        where = ", ".join(str(n) for n in lines)
+        out.append(
+            f"key {key!r} appears {len(lines)} times (lines {where}): map_server's yaml-cpp uses the first "
+            f"(line {lines[0]}), and so does mapkeeper; delete the others"
+        )
     return out

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from mapkeeper.errors import StoreError
-from mapkeeper.fsutil import fsync_dir, replace_atomically
+from mapkeeper.fsutil import check_output_path, fsync_dir, make_parent_folders, replace_atomically
 from mapkeeper.store._fs import hash_file, os_error_message, replace_symlink, utc_now
 from mapkeeper.store.core import HISTORY, MapStore
 from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
@@ -69,8 +69,12 @@ def _extras(store: MapStore) -> list[Path]:
 
 
 def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportResult:
-    """Write every version plus the folder's own files into one tar at ``out`` (atomically)."""
+    """Write every version plus the folder's own files into one tar at ``out`` (atomically).
+
+    ``out``'s missing folders are created once the store has verified (the CLI's output-path rule).
+    """
     out = Path(out)
+    check_output_path(out, make_parents=True)
     with store.lock("mapkeeper export", wait_s=wait_s):
         kept = store.kept_version()
         versions = store.versions()
@@ -94,6 +98,7 @@ def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportR
             "versions": [v.stamp for v in versions],
             "extras": {p.name: dict(zip(("sha256", "size"), hash_file(p), strict=True)) for p in extras},
         }
+        make_parent_folders(out)
         tmp = out.with_name(f".{out.name}.{secrets.token_hex(3)}.tmp")
         try:
             with tarfile.open(tmp, "w", format=tarfile.PAX_FORMAT) as tar:

@@ -77,10 +77,11 @@ def test_map_errors_are_exit_2(tmp_path: Path) -> None:
     r = run_cli("bag", "map", bag, "--topic", "/scan", "-o", tmp_path / "m")
     assert r.code == 2
     assert "not nav_msgs/msg/OccupancyGrid" in r.err
-    r = run_cli("bag", "map", shared_path("data/bags/derived_ir2121_slam_toolbox_map_topic"), "-o", tmp_path / "no/m")
-    assert r.code == 2
-    assert "folder does not exist" in r.err
     assert list(tmp_path.iterdir()) == []
+    # the CLI's output-path rule (README conventions): missing folders are created
+    r = run_cli("bag", "map", shared_path("data/bags/derived_ir2121_slam_toolbox_map_topic"), "-o", tmp_path / "no/m")
+    assert r.code == 0, r.err
+    assert sorted(p.name for p in (tmp_path / "no").iterdir()) == ["m.pgm", "m.yaml"]
 
 
 def test_at_accepts_absolute_bag_time(tmp_path: Path) -> None:

@@ -8,7 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mapkeeper.maps import load_map
+import numpy as np
+import pytest
+
+from mapkeeper.maps import load_map, save_map
 from tests.helpers import REPO, build_file_tree, run_cli, shared_path
 
 EXAMPLE = REPO / "maps" / "example_room.yaml"
@@ -89,13 +92,57 @@ def test_importing_the_package_and_cli_loads_no_numpy() -> None:
     assert proc.returncode == 0
 
 
-def test_output_into_a_missing_folder_is_bad_input(tmp_path: Path) -> None:
-    """An -o path into a folder that does not exist: exit 2 naming the folder, no traceback."""
+def test_output_into_a_missing_folder_creates_it(tmp_path: Path) -> None:
+    """One rule for every writer (README conventions): missing folders of an output path are created."""
     missing = tmp_path / "nodir"
     r = run_cli(
         "keepout", "make", REPO / "maps" / "example_room.yaml", "--from", "-0.17", "0.07", "-o", missing / "x.yaml"
     )
-    assert r.code == 2
-    assert f"{missing}: cannot write x.pgm: the folder does not exist" in r.err
-    assert "Traceback" not in r.err
-    assert not missing.exists()
+    assert r.code == 0, r.err
+    assert sorted(p.name for p in missing.iterdir()) == ["x.pgm", "x.yaml"]
+    r = run_cli("map", "convert", EXAMPLE, "-o", tmp_path / "a" / "b" / "copy")
+    assert r.code == 0, r.err
+    assert (tmp_path / "a" / "b" / "copy.pgm").read_bytes() == (REPO / "maps" / "example_room.pgm").read_bytes()
+    r = run_cli("map", "show", EXAMPLE, "-o", tmp_path / "pics" / "room.png")
+    assert r.code == 0 and (tmp_path / "pics" / "room.png").is_file()
+    r = run_cli("render", "specs/rosorin.yaml", "--out", tmp_path / "r" / "s" / "robot")
+    assert r.code == 0 and (tmp_path / "r" / "s" / "robot" / "MANIFEST.json").is_file()
+
+
+def test_bad_input_leaves_no_folder_behind(tmp_path: Path) -> None:
+    build_file_tree(tmp_path, {"bad.yaml": "image: nowhere.pgm\nresolution: 0.05\n"})
+    r = run_cli("map", "convert", tmp_path / "bad.yaml", "-o", tmp_path / "new" / "x")
+    assert r.code == 2 and not (tmp_path / "new").exists()
+    r = run_cli("map", "convert", EXAMPLE, "-o", tmp_path / "new2" / "x", "--free-thresh", "0.9")
+    assert r.code == 2 and "thresholds" in r.err and not (tmp_path / "new2").exists()
+    r = run_cli("keepout", "make", EXAMPLE, "--from", "50", "50", "-o", tmp_path / "new3" / "k.yaml")
+    assert r.code == 2 and not (tmp_path / "new3").exists()
+
+
+def test_output_through_a_file_is_bad_input(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("x")
+    r = run_cli("map", "convert", EXAMPLE, "-o", tmp_path / "file" / "sub" / "x")
+    assert r.code == 2 and f"{tmp_path / 'file'} is a file, not a folder" in r.err
+    assert "Traceback" not in r.err and sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_convert_warns_when_trinary_collapses_a_scale_mask(tmp_path: Path) -> None:
+    """13.14: the Nav2 depot speed mask (scale, 1.0 / 0.0) holds 57947 cells between 0 and 100."""
+    src = shared_path("data/maps/nav2bringup_depot_speed.yaml")
+    r = run_cli("map", "convert", src, "-o", tmp_path / "t")
+    assert r.code == 0, r.err
+    assert (
+        "57947 cells hold values between 0 and 100 (a scale or raw map: costs, speed limits); trinary collapses "
+        "them to free (4228), occupied (0) or unknown (53719); mode raw keeps every value (map convert --mode raw)"
+    ) in r.err
+    r = run_cli("map", "convert", src, "-o", tmp_path / "r", "--mode", "raw")
+    assert r.code == 0 and r.err == "", r.err
+    assert np.array_equal(load_map(tmp_path / "r.yaml").data, load_map(src).data)
+
+
+def test_save_map_prints_nothing_and_returns_its_warnings(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """12.7: the library returns warnings; only the command prints them."""
+    m = load_map(shared_path("data/maps/nav2bringup_depot_speed.yaml"))
+    saved = save_map(m, tmp_path / "t")
+    assert capsys.readouterr() == ("", "")
+    assert len(saved.warnings) == 1 and saved.warnings[0].startswith(f"{tmp_path / 't'}: 57947 cells")

@@ -281,7 +281,7 @@ def test_map_saver_cli_3x3_case(tmp_path: Path) -> None:
     data = np.zeros((3, 3), np.int8)
     data.flat[:4] = [0, 101, 100, 50]
     m = OccupancyMap(data=data, resolution=0.05, origin=(0.0, 0.0, 0.0))
-    yaml_path, pgm = save_map(m, tmp_path / "test_map", free_thresh=0.25, origin_digits=3, warn=lambda s: None)
+    yaml_path, pgm, _ = save_map(m, tmp_path / "test_map", free_thresh=0.25, origin_digits=3)
     assert pgm.read_bytes() == bytes.fromhex("50350a3320330a3235350a") + bytes.fromhex("fefefecdfefefecd00")
     assert len(pgm.read_bytes()) == 20
     assert yaml_path.read_text() == (
@@ -300,12 +300,9 @@ def test_save_refuses_bad_thresholds(tmp_path: Path) -> None:
 
 def test_warns_on_025_with_unknown_cells(tmp_path: Path) -> None:
     m = OccupancyMap(data=np.array([[0, -1], [100, 0]], np.int8), resolution=0.05, origin=(0.0, 0.0, 0.0))
-    said: list[str] = []
-    save_map(m, tmp_path / "a", free_thresh=0.25, warn=said.append)
+    said = save_map(m, tmp_path / "a", free_thresh=0.25).warnings
     assert len(said) == 1 and "reloads the 205" in said[0] and "FREE" in said[0]
-    said.clear()
-    save_map(m, tmp_path / "b", warn=said.append)
-    assert said == []
+    assert save_map(m, tmp_path / "b").warnings == ()
     # and the warning is right: with 0.25 the unknown cell comes back free, with 0.196 unknown
     assert load_map(tmp_path / "a.yaml").data.tolist() == [[0, 0], [100, 0]]
     assert load_map(tmp_path / "b.yaml").data.tolist() == [[0, -1], [100, 0]]
@@ -315,14 +312,14 @@ def test_warns_on_025_with_unknown_cells(tmp_path: Path) -> None:
 @pytest.mark.parametrize("image", ["testmap.pgm", "testmap.png", "testmap.bmp"])
 def test_nav2_load_save_load(tmp_path: Path, image: str, fmt: str) -> None:
     m = load_map(_ref_copy(tmp_path, image))
-    y, _ = save_map(m, tmp_path / "saved", image_format=fmt)  # type: ignore[arg-type]
+    y, _, _ = save_map(m, tmp_path / "saved", image_format=fmt)  # type: ignore[arg-type]
     assert load_map(y).data.tolist() == NAV2_GRID
 
 
 @pytest.mark.parametrize("mode", ["scale", "raw"])
 def test_nav2_save_modes_reload(tmp_path: Path, mode: str) -> None:
     m = load_map(_ref_copy(tmp_path, "testmap.png"))
-    y, _ = save_map(m, tmp_path / "saved", image_format="png", mode=mode)  # type: ignore[arg-type]
+    y, _, _ = save_map(m, tmp_path / "saved", image_format="png", mode=mode)  # type: ignore[arg-type]
     assert load_map(y).data.tolist() == NAV2_GRID
     assert read_map_yaml(y).mode == mode
 
@@ -330,7 +327,7 @@ def test_nav2_save_modes_reload(tmp_path: Path, mode: str) -> None:
 def test_scale_unknown_is_transparent_and_exact_levels(tmp_path: Path) -> None:
     data = np.arange(-1, 101, dtype=np.int8).reshape(6, 17)
     m = OccupancyMap(data=data, resolution=0.05, origin=(0.0, 0.0, 0.0))
-    y, img = save_map(m, tmp_path / "s", image_format="png", mode="scale")
+    y, img, _ = save_map(m, tmp_path / "s", image_format="png", mode="scale")
     back = load_map(y).data
     assert back[0, 0] == -1
     keep = (data == 0) | (data == 100) | (data == -1)
@@ -341,10 +338,10 @@ def test_scale_unknown_is_transparent_and_exact_levels(tmp_path: Path) -> None:
 
 def test_save_writes_full_precision_origin(tmp_path: Path) -> None:
     m = OccupancyMap(data=np.zeros((2, 2), np.int8), resolution=0.05, origin=(-13.1234567, 25.05, 0.0))
-    y, _ = save_map(m, tmp_path / "p")
+    y, _, _ = save_map(m, tmp_path / "p")
     assert "origin: [-13.1234567, 25.05, 0]" in y.read_text()
     assert read_map_yaml(y).origin == (-13.1234567, 25.05, 0.0)
-    y3, _ = save_map(m, tmp_path / "q", origin_digits=3)
+    y3, _, _ = save_map(m, tmp_path / "q", origin_digits=3)
     assert "origin: [-13.1, 25.1, 0]" in y3.read_text()  # what map_saver writes
 
 
@@ -418,7 +415,7 @@ def test_real_map_saver_maps_round_trip_byte_identical(tmp_path: Path) -> None:
             .replace(f"image: {meta.image_text}", f"image: {meta.image}")
         )
         m = load_map(y)
-        _, img = save_map(m, tmp_path / f"{checked}_out", free_thresh=0.196)
+        _, img, _ = save_map(m, tmp_path / f"{checked}_out", free_thresh=0.196)
         assert img.read_bytes() == original, name
         checked += 1
     assert checked == len(names)
@@ -428,7 +425,7 @@ def test_real_map_saver_yaml_reproduced(tmp_path: Path) -> None:
     """With map_saver's own settings (0.25, 3 digits) the YAML body is what map_saver wrote."""
     src = shared_path("data/maps/lidarbot_library_save.yaml")
     m = load_map(src)
-    y, _ = save_map(m, tmp_path / "lidarbot_library_save", free_thresh=0.25, origin_digits=3, warn=lambda s: None)
+    y, _, _ = save_map(m, tmp_path / "lidarbot_library_save", free_thresh=0.25, origin_digits=3)
     body = src.read_text().split("\n", 1)[1]  # drop the staging comment line
     assert y.read_text() == body
 
@@ -438,7 +435,7 @@ def test_trinary_save_load_of_every_cell_value(tmp_path: Path, free: float, occ:
     """Every int8 cell through map_saver's trinary save and map_server's load with the same YAML."""
     data = np.arange(-128, 128, dtype=np.int8).reshape(16, 16)
     m = OccupancyMap(data=data, resolution=0.05, origin=(0.0, 0.0, 0.0))
-    y, _ = save_map(m, tmp_path / "all", free_thresh=free, occupied_thresh=occ, warn=lambda s: None)
+    y, _, _ = save_map(m, tmp_path / "all", free_thresh=free, occupied_thresh=occ)
     back = load_map(y).data
     c = data.astype(int)
     unknown_back = 0 if free > 1 - 205 / 255 else -1  # the trap: 205 reloads as free under 0.25

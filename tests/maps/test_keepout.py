@@ -24,6 +24,7 @@ from mapkeeper.maps.keepout import (
     seed_cell,
     write_mask,
 )
+from mapkeeper.maps.maskfilter import check_applied
 from tests.helpers import REPO, build_file_tree, run_cli, shared_path
 from tests.maps.seed_fill import seed_fill
 
@@ -204,7 +205,7 @@ def test_open_door_leak_is_reported(tmp_path: Path) -> None:
     assert "touches the map border (24 cells)" in r.err
 
 
-def test_check_reports_each_mismatch(tmp_path: Path) -> None:
+def test_check_reports_what_nav2_makes_of_each_mask(tmp_path: Path) -> None:
     mod = _example_module()
     img = mod.room_image()
     room = _write_map(tmp_path, "room", img, mod.ORIGIN)
@@ -215,17 +216,26 @@ def test_check_reports_each_mismatch(tmp_path: Path) -> None:
     coarse.write_text((tmp_path / "good.yaml").read_text().replace("resolution: 0.05", "resolution: 0.1"))
     m = load_map(room)
     assert check_mask(load_map(good), m) == []
-    p_off = check_mask(load_map(off), m)
-    assert len(p_off) == 3 and "origin x is off the map's cell lattice by -0.0020 m (-0.040 cells)" in p_off[0]
-    assert "origin y is off the map's cell lattice by -0.0010 m (-0.020 cells)" in p_off[1]
-    assert "missing 0.04 columns on the right (east), 0.02 rows at the top (north)" in p_off[2]
-    assert f"{90 * 140 - 89 * 139} map cells are not fully inside" in p_off[2]
-    assert check_mask(load_map(yaw), m) == ["mask origin yaw 0.1 is not 0"]
-    assert check_mask(load_map(coarse), m) == ["resolution 0.1 differs from the map's 0.05"]
+    # off the lattice by a fraction of a cell: every map cell centre still samples one mask cell,
+    # so Nav2 applies it cell for cell; the offset is a recommendation (a warning)
+    assert check_mask(load_map(off), m) == []
+    w_off = check_applied(load_map(off), m).warnings
+    assert "origin x is off the map's cell lattice by -0.0020 m (-0.040 cells)" in w_off[0]
+    assert "origin y is off the map's cell lattice by -0.0010 m (-0.020 cells)" in w_off[1]
+    assert all("recommended" in w for w in w_off) and len(w_off) == 2
+    p_yaw = check_mask(load_map(yaw), m)
+    assert len(p_yaw) == 1 and p_yaw[0].startswith("mask origin yaw 0.1 differs from the map's 0: Nav2 reads neither")
+    # twice the resolution: Nav2 samples it (2 x 2 map cells per mask cell); the free room cells it
+    # leaves are the ones it reaches, so the check says what Nav2 does instead of refusing
+    report = check_applied(load_map(coarse), m)
+    assert report.facts[0].startswith("as Nav2 applies it: a mask cell covers")
+    assert any("resolution 0.1 differs from the map's 0.05" in w for w in report.warnings)
     r = run_cli("keepout", "check", coarse, room)
-    assert r.code == 1 and "MISMATCH: resolution 0.1 differs" in r.out
+    assert "MISMATCH" not in r.out and "warning: resolution 0.1 differs" in r.err
+    r = run_cli("keepout", "check", yaw, room)
+    assert r.code == 1 and "PROBLEM: mask origin yaw 0.1 differs" in r.out
     r = run_cli("keepout", "check", good, room)
-    assert r.code == 0 and "mask fits the map" in r.out
+    assert r.code == 0 and "mask does its job on the map" in r.out
     assert "navigation looks for room_keepout.yaml" in r.err
     r = run_cli("keepout", "check", tmp_path / "missing.yaml", room)
     assert r.code == 2
@@ -240,15 +250,19 @@ def test_grown_map_is_not_covered_and_fit_carries_the_mask(tmp_path: Path) -> No
     old_mask = load_map(REPO / "maps" / "example_room_keepout.yaml")
     problems = check_mask(old_mask, g)
     assert len(problems) == 1
+    r0, c0 = mod.GROWN_OFFSET
+    inside = np.zeros((297, 169), bool)
+    inside[r0 : r0 + 140, c0 : c0 + 90] = True
+    outside_free = int(np.count_nonzero((g.data[::-1] == 0) & ~inside))
+    assert problems[0].startswith(f"{outside_free} free map cells are outside the mask at x ")
     assert (
-        "missing 30 columns on the left (west), 80 rows at the bottom (south), 49 columns on the right" in problems[0]
+        "the mask misses 30 columns on the left (west), 49 columns on the right (east), 80 rows at the bottom "
+        "(south), 77 rows at the top (north) of the map" in problems[0]
     )
-    assert f"{169 * 297 - 90 * 140} map cells are not fully inside the mask" in problems[0]
 
     fit = fit_mask(old_mask, g)
     assert fit.allowed.shape == (297, 169)
     assert fit.kept_allowed == 7744 and fit.beyond_keepout == 169 * 297 - 90 * 140 and fit.refilled == 0
-    r0, c0 = mod.GROWN_OFFSET
     assert np.array_equal(fit.allowed[r0 : r0 + 140, c0 : c0 + 90], old_mask.data[::-1] == 0)
     assert int(fit.allowed.sum()) == 7744
     # refill is bounded by the old walls: the door, keepout in the old mask, stays shut
@@ -351,10 +365,15 @@ def test_real_hand_made_masks_fit_their_maps(mask: str, map_: str) -> None:
     assert check_mask(mk, mp) == []
 
 
-def test_real_mask_on_a_foreign_map_is_refused() -> None:
+def test_real_mask_on_a_foreign_map_is_checked_as_nav2_applies_it() -> None:
     mk = load_map(shared_path("data/maps/tutorials_keepout_mask.yaml"))  # 38 x 42 at 0.1 m
     mp = load_map(shared_path("data/maps/turtlebot3nav2_humble_map.yaml"))
-    assert check_mask(mk, mp) == ["resolution 0.1 differs from the map's 0.05"]
+    report = check_applied(mk, mp)
+    assert report.facts[0] == "as Nav2 applies it: each mask cell covers 2 x 2 map cells"
+    assert any(w.startswith("resolution 0.1 differs from the map's 0.05: Nav2 samples") for w in report.warnings)
+    assert len(report.problems) == 1 and "free map cells are outside the mask" in report.problems[0]
+    with pytest.raises(MapFileError, match=r"cell by cell: resolution 0\.1 differs"):
+        fit_mask(mk, mp)  # fit carries cells one to one, so it still needs the map's lattice
 
 
 def test_fill_with_more_components_than_uint16_labels() -> None:

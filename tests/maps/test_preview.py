@@ -95,6 +95,12 @@ def test_big_building_reduced_keeps_one_cell_walls() -> None:
 
 
 def test_show_bad_input_exit_2_nothing_written(tmp_path: Path) -> None:
+    out = tmp_path / "x.png"
+    r = run_cli("map", "show", EXAMPLE, "--max-size", "0", "-o", out)
+    assert r.code == 2 and not out.exists()
+
+
+def test_show_draws_a_mask_of_another_resolution_with_a_warning(tmp_path: Path) -> None:
     coarse = tmp_path / "coarse.yaml"
     coarse.write_text(
         MASK.read_text()
@@ -103,6 +109,5 @@ def test_show_bad_input_exit_2_nothing_written(tmp_path: Path) -> None:
     )
     out = tmp_path / "x.png"
     r = run_cli("map", "show", EXAMPLE, "--keepout", coarse, "-o", out)
-    assert r.code == 2 and "resolution 0.1 differs" in r.err and not out.exists()
-    r = run_cli("map", "show", EXAMPLE, "--max-size", "0", "-o", out)
-    assert r.code == 2 and not out.exists()
+    assert r.code == 0, r.err
+    assert out.exists() and "resolution 0.1 differs" in r.err and "recommended" in r.err
