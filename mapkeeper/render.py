@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
-from mapkeeper.schema.slam import ResolvedSlam, resolve_slam
+from mapkeeper.mapfolder import HISTORY, MapFolder
 
 if TYPE_CHECKING:
     import jinja2
@@ -135,17 +135,18 @@ def yaml_value(value: Any) -> str:
 
 # A plain scalar that starts with a letter, '_' or '/' cannot be read as a number or a date; of YAML 1.1's
 # other implicit types only these words remain (ROS's parser, libyaml-based, reads them as bools/null too).
-_PLAIN = re.compile(r"^[A-Za-z_/][A-Za-z0-9_/.:~-]*$")
+_PLAIN = re.compile(r"[A-Za-z_/][A-Za-z0-9_/.:~-]*")
 _RESERVED = frozenset({"y", "n", "yes", "no", "on", "off", "true", "false", "null"})
 
 
-_SINGLE_QUOTABLE = re.compile(r"^[\x20-\x7e\xa0-\ud7ff\ue000-\ufffd]*$")
+# Matched with fullmatch: `$` would also match before a final newline, and '\n' single-quoted reads back as ' '.
+_SINGLE_QUOTABLE = re.compile(r"[\x20-\x7e\xa0-\ud7ff\ue000-\ufffd]*")
 
 
 def _yaml_str(value: str) -> str:
-    if _PLAIN.match(value) and not value.endswith(":") and value.lower() not in _RESERVED:
+    if _PLAIN.fullmatch(value) and not value.endswith(":") and value.lower() not in _RESERVED:
         return value
-    if _SINGLE_QUOTABLE.match(value):
+    if _SINGLE_QUOTABLE.fullmatch(value):
         return "'" + value.replace("'", "''") + "'"
     # newlines and control characters: YAML's double-quoted style with escapes, as PyYAML writes it
     import yaml
@@ -240,16 +241,15 @@ def environment() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------------- context
 
 
-def context(loaded: LoadedSpec, resolved: ResolvedSlam | None = None) -> dict[str, Any]:
-    """Every value the templates print, computed once from the spec."""
+def context(loaded: LoadedSpec) -> dict[str, Any]:
+    """Every value the templates print, computed once from the spec (its slam set was resolved by the loader)."""
     spec = loaded.spec
-    slam = resolved if resolved is not None else resolve_slam(spec)
-    if slam.errors:  # load_spec already refused such a spec; a caller that built one by hand gets told
-        raise RenderError("; ".join(f"{f.field}: {f.message}" for f in slam.errors))
+    slam = spec.resolved_slam
     robot = spec.robot
     maps = spec.maps
     services = spec.services
     d = maps.directory
+    folder = MapFolder.from_maps(maps)
     ros_setup = f"/opt/ros/{robot.ros_distro}/setup.bash"
     ws_setup = f"{robot.workspace}/install/setup.bash"
     spec_on_robot = f"{ON_ROBOT['spec_dir']}/{robot.name}.yaml"
@@ -294,15 +294,16 @@ def context(loaded: LoadedSpec, resolved: ResolvedSlam | None = None) -> dict[st
             "changes": slam.changes,
         },
         "maps": maps,
+        "names": folder.to_json(),
         "paths": {
             "maps": d,
             "kept": f"{d}/{maps.kept}",
             "live": f"{d}/{maps.live}",
             "original": f"{d}/{maps.original}",
-            "keepout_mask": f"{d}/{maps.live}_keepout.yaml",
+            "keepout_mask": f"{d}/{folder.keepout_mask_name}",
             "last_pose": f"{d}/{maps.last_pose}",
             "home_pose": f"{d}/{maps.home_pose}",
-            "history": f"{d}/history",
+            "history": f"{d}/{HISTORY}",
             "ros_setup": ros_setup,
             "ws_setup": ws_setup,
             "ros_prefix": ros_prefix,
