@@ -2,7 +2,8 @@
 # Developer entry point: the two commands of the README, and what CI runs.
 #   bash scripts/dev.sh demo   set up, then render the seed robot's files from specs/rosorin.yaml
 #   bash scripts/dev.sh test   set up (system packages too when root), then ruff, mypy and the whole test suite
-# Set-up is idempotent: the virtualenv (.venv) is reinstalled only when pyproject.toml changed.
+# Set-up is idempotent: the virtualenv (.venv) is reinstalled only when pyproject.toml changed, and
+# made again when it is broken (a python without pip). Each step of a set-up prints one line.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -11,41 +12,124 @@ PY=${PYTHON:-python3}
 
 # Packages the tests use: systemd-analyze (unit checks), systemd-nspawn + debootstrap (real systemd
 # robots), sshd/ssh (Ansible over real SSH), shellcheck (generated scripts), the headers systemd-python
-# builds against, zstd (cached robot root tree).
+# builds against, zstd (cached robot root tree), python3-venv (Debian's python3 has no ensurepip
+# without it, so `python3 -m venv` cannot install pip).
 SYSTEM_PACKAGES=(systemd systemd-container debootstrap shellcheck libsystemd-dev pkg-config gcc python3-dev
-  openssh-server openssh-client iproute2 zstd rsync ca-certificates)
+  python3-venv openssh-server openssh-client iproute2 zstd rsync ca-certificates)
+
+say() { echo "dev.sh: $*" >&2; }
+
+# apt-get quietly; its chatter (debconf notes) is shown only when it fails.
+apt_install() {
+  local log rc=0
+  log=$(mktemp)
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@"; } \
+    >"$log" 2>&1 || rc=$?
+  if [ $rc != 0 ]; then
+    cat "$log" >&2
+    say "apt-get install $* failed (exit $rc)"
+  fi
+  rm -f "$log"
+  return $rc
+}
 
 system_setup() {
   if [ "$(id -u)" != 0 ]; then
-    echo "dev.sh: not root: skipping system packages (${SYSTEM_PACKAGES[*]}); tests that need them skip" >&2
+    say "not root: skipping system packages (${SYSTEM_PACKAGES[*]}); tests that need them skip"
     return 0
   fi
-  local missing=()
+  local missing=() t0=$SECONDS
   for p in "${SYSTEM_PACKAGES[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q " ok installed$" || missing+=("$p")
   done
   if [ ${#missing[@]} -gt 0 ]; then
-    echo "dev.sh: installing ${missing[*]}" >&2
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+    say "installing system packages: ${missing[*]}"
+    apt_install "${missing[@]}"
+    say "system packages installed ($((SECONDS - t0)) s)"
   fi
 }
 
+# Check that Python $1 (>= 3.10) can make a virtualenv with pip. Debian and Ubuntu keep ensurepip in
+# python3-venv: as root it is installed here, otherwise say exactly what to install and stop.
+check_python() {
+  local py=$1 ver pkg
+  if ! command -v "$py" >/dev/null; then
+    say "$py not found: install Python >= 3.10 (Debian/Ubuntu: apt-get install python3 python3-venv) or set PYTHON"
+    exit 1
+  fi
+  ver=$("$py" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+  if ! "$py" -c 'import sys; sys.exit(sys.version_info < (3, 10))'; then
+    say "$py is Python $ver; mapkeeper needs Python >= 3.10 (set PYTHON=/path/to/python3.10 or newer)"
+    exit 1
+  fi
+  "$py" -c 'import ensurepip, venv' 2>/dev/null && return 0
+  # The distro's package for this Python: python3-venv for the default python3, else python3.X-venv.
+  pkg=python$ver-venv
+  [ "$(/usr/bin/python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)" = "$ver" ] &&
+    pkg=python3-venv
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    say "$py (Python $ver) has no ensurepip, so venv cannot install pip: installing $pkg"
+    apt_install "$pkg" || exit 1
+    "$py" -c 'import ensurepip, venv' 2>/dev/null && return 0
+  fi
+  say "$py (Python $ver) cannot create a virtualenv with pip: its ensurepip module is missing."
+  say "install it and run this again:  sudo apt-get install $pkg   (or set PYTHON to another Python >= 3.10)"
+  exit 1
+}
+
+# Make $2 a working virtualenv of Python $1. A folder left by a failed `python -m venv` (a python but
+# no pip: Debian without python3-venv) or whose python no longer runs is removed and made again.
+make_venv() {
+  local py=$1 venv=$2
+  if [ -e "$venv" ] && ! "$venv/bin/python" -m pip --version >/dev/null 2>&1; then
+    if [ ! -f "$venv/pyvenv.cfg" ] && [ -n "$(ls -A "$venv" 2>/dev/null)" ]; then
+      say "$venv exists but is not a virtualenv: remove it or set MAPKEEPER_VENV to another folder"
+      exit 1
+    fi
+    say "$venv is broken (no working python with pip, e.g. an earlier venv without ensurepip): making it again"
+    check_python "$py"
+    rm -rf "$venv"
+  fi
+  if [ ! -e "$venv" ]; then
+    check_python "$py"
+    say "creating $venv with $py (Python $("$py" -c 'import platform; print(platform.python_version())'))"
+    "$py" -m venv "$venv"
+    say "upgrading pip in $venv"
+    "$venv/bin/python" -m pip install -q --upgrade pip
+  fi
+}
+
+# systemd-python (optional) builds from source against libsystemd; without the headers (not root) it
+# is skipped and the notify tests skip instead of failing the whole set-up. Retried once they exist.
+systemd_python() {
+  "$VENV/bin/python" -c 'import systemd.daemon' 2>/dev/null && return 0
+  if ! pkg-config --exists libsystemd 2>/dev/null || ! command -v gcc >/dev/null; then
+    [ "${1:-}" = quiet ] ||
+      say "systemd-python skipped: needs libsystemd-dev, pkg-config, gcc, python3-dev; the notify tests skip"
+    return 0
+  fi
+  say "building systemd-python against libsystemd"
+  "$VENV/bin/python" -m pip install -q "systemd-python>=234" >"$VENV/systemd-python.log" 2>&1 ||
+    say "systemd-python did not build (see $VENV/systemd-python.log); the notify tests skip"
+}
+
+# The virtualenv with mapkeeper (editable) and the extra $1 (test, or dev = test + linters). Set-up
+# runs again only when pyproject.toml changed or a larger extra is asked for; the stamp is written
+# last, so an interrupted set-up is redone.
 python_setup() {
-  local stamp="$VENV/.mapkeeper-stamp" want
-  want=$(cat pyproject.toml | sha256sum | cut -c1-16)
-  if [ ! -x "$VENV/bin/python" ]; then
-    "$PY" -m venv "$VENV"
+  local extra=$1 stamp="$VENV/.mapkeeper-stamp" want have t0=$SECONDS
+  want=$(sha256sum <pyproject.toml | cut -c1-16)
+  have=$(cat "$stamp" 2>/dev/null || true)
+  if { [ "$have" = "$want $extra" ] || [ "$have" = "$want dev" ]; } && "$VENV/bin/python" -c 'import pip' 2>/dev/null; then
+    systemd_python quiet
+    return 0
   fi
-  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-    "$VENV/bin/python" -m pip install -q --upgrade pip
-    "$VENV/bin/python" -m pip install -q -e ".[$1]"
-    # systemd-python builds from source against libsystemd; without the headers (not root) the
-    # notify tests skip instead of failing the whole set-up.
-    "$VENV/bin/python" -m pip install -q "systemd-python>=234" \
-      || echo "dev.sh: systemd-python not installed (needs libsystemd-dev, pkg-config, gcc)" >&2
-    echo "$want" >"$stamp"
-  fi
+  make_venv "$PY" "$VENV"
+  say "installing mapkeeper (editable) with its [$extra] dependencies (the first time: 1-2 min)"
+  "$VENV/bin/python" -m pip install -q -e ".[$extra]"
+  systemd_python
+  echo "$want $extra" >"$stamp"
+  say "$VENV ready ($((SECONDS - t0)) s)"
 }
 
 case "${1:-}" in
@@ -93,7 +177,7 @@ case "${1:-}" in
       exit 0
     fi
     V310=${MAPKEEPER_VENV310:-$ROOT/.venv310}
-    [ -x "$V310/bin/python" ] || "$PY310" -m venv "$V310"
+    make_venv "$PY310" "$V310"
     "$V310/bin/python" -m pip install -q "numpy==1.21.5" "scipy==1.8.0" "pillow==9.0.1" "pyyaml>=6" \
       "pydantic>=2.5,<3" "jinja2>=3.0" "rich>=12" "systemd-python>=234" jsonschema pytest pytest-timeout hypothesis
     "$V310/bin/python" -m pip install -q --no-deps -e .
