@@ -1,14 +1,22 @@
-"""Options and helpers shared by the command groups."""
+"""Options and helpers shared by the command groups.
+
+``--json`` has one way in and one way out: :func:`add_json` adds the option, :func:`emit_json` prints
+a command's document and :func:`emit_errors` the error document the CLI's error boundary prints
+when a ``--json`` command fails (``{"ok": false, "errors": [{file, line, field, message}]}``, exit
+code unchanged). A command module never prints JSON itself, so stdout carries one document.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from mapkeeper.errors import UsageError
+from mapkeeper import printer
+from mapkeeper.errors import ErrorItem, UsageError
 
-__all__ = ["add_json", "add_spec_option", "spec_path"]
+__all__ = ["add_json", "add_spec_option", "emit_errors", "emit_json", "spec_path"]
 
 
 def add_spec_option(p: argparse.ArgumentParser, *, required: bool = True) -> None:
@@ -32,6 +40,17 @@ def spec_path(args: argparse.Namespace) -> Path | None:
     return path
 
 
-def add_json(p: argparse.ArgumentParser) -> None:
-    """Add ``--json``: print one JSON document on stdout and nothing else there."""
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+def add_json(p: argparse.ArgumentParser, help_: str = "print one JSON document on stdout") -> None:
+    """Add ``--json``: print one JSON document on stdout and nothing else there (errors too)."""
+    p.add_argument("--json", action="store_true", help=help_)
+
+
+def emit_json(doc: Mapping[str, object]) -> None:
+    """Print a ``--json`` command's one document on stdout."""
+    printer.emit_json(doc)
+
+
+def emit_errors(items: Sequence[ErrorItem]) -> None:
+    """Print the error document of a failed ``--json`` command, unless it printed its document already."""
+    if printer.json_documents() == 0:
+        printer.emit_json({"ok": False, "errors": [i.to_json() for i in items]})

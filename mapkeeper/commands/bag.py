@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 
 if TYPE_CHECKING:
     from mapkeeper.bags.checks import BagReport
@@ -32,7 +32,7 @@ def _check(args: argparse.Namespace) -> int:
         settings = CheckSettings.from_spec(None)
     report = check_bag(args.bag, settings, partial(printer.progress, f"reading {args.bag.name}", enabled=not args.json))
     if args.json:
-        printer.emit_json(report.to_json())
+        emit_json(report.to_json())
     else:
         _print_report(report)
     return 0 if report.ok else 1
@@ -83,7 +83,7 @@ def _map(args: argparse.Namespace) -> int:
         occupied_thresh=args.occupied_thresh,
     )
     if args.json:
-        printer.emit_json(result.to_json())
+        emit_json(result.to_json())
     else:
         printer.line(
             f"{result.yaml_path}: {result.width}x{result.height} @ {result.resolution:g} m from {args.topic} "

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 from mapkeeper.errors import CheckFailed, UsageError
 
 if TYPE_CHECKING:
@@ -137,7 +137,7 @@ def _make(args: argparse.Namespace) -> int:
         "room (an open door or a gap in the walls?); close it in the image or the mask allows it"
     )
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "allowed_cells": result.allowed_cells,
                 "area_m2": result.area_m2,
@@ -188,7 +188,7 @@ def _check(args: argparse.Namespace) -> int:
     if summary["unknown"]:
         notes.append(f"{summary['unknown']} mask cells load as unknown: the filter skips them (no keepout there)")
     if args.json:
-        printer.emit_json({"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary})
+        emit_json({"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary})
     else:
         printer.line(
             f"mask {mask.width}x{mask.height} res {mask.resolution:g} origin {mask.origin[0]:g} {mask.origin[1]:g}; "
@@ -231,7 +231,7 @@ def _fit(args: argparse.Namespace) -> int:
     yaml_path, pgm_path = write_mask(result.allowed, m, out, options=opts, comment=comment)
     allowed = int(result.allowed.sum())
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept_allowed": result.kept_allowed,
                 "beyond_keepout": result.beyond_keepout,

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from mapkeeper.commands._common import add_json
+from mapkeeper.commands._common import add_json, emit_json
 from mapkeeper.errors import UsageError
 
 __all__ = ["register"]
@@ -82,7 +82,7 @@ def _info(args: argparse.Namespace) -> int:
                 "warnings": warnings,
             }
         )
-        printer.emit_json(doc)
+        emit_json(doc)
         return 0
     printer.line(format_summary(stats))
     printer.line(

@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 
 if TYPE_CHECKING:
     from mapkeeper.store import MapStore, Version
@@ -21,12 +21,19 @@ __all__ = ["register"]
 
 
 def _store(args: argparse.Namespace) -> MapStore:
+    """The spec's store (or --maps-dir's); StoreError (exit 2) naming the path when the folder is not there."""
+    from mapkeeper.errors import StoreError
     from mapkeeper.schema import load_spec
     from mapkeeper.store import MapStore
 
     path = spec_path(args)
     assert path is not None
-    return MapStore.from_spec(load_spec(path).with_maps_dir(args.maps_dir))
+    store = MapStore.from_spec(load_spec(path).with_maps_dir(args.maps_dir))
+    if not store.root.is_dir():  # else a mistyped path lists as an empty history and verifies "ok"
+        what = "path is a file, not a folder" if store.root.exists() else "folder does not exist"
+        source = "--maps-dir" if args.maps_dir is not None else f"maps.directory of {path}"
+        raise StoreError(f"no map store here: the {what} ({source})", path=store.root)
+    return store
 
 
 def _mb(n: int) -> str:
@@ -56,7 +63,7 @@ def _list(args: argparse.Namespace) -> int:
             d["graph_bytes"] = v.graph_bytes(store.kept)
             d["problems"] = [p.format() for p in problems[v.stamp]]
             docs.append(d)
-        printer.emit_json(
+        emit_json(
             {
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
@@ -90,6 +97,7 @@ def _list(args: argparse.Namespace) -> int:
         f"map store {store.root} (* = kept)",
         ["stamp", "why", "graph", "image", "growth", "identity", "verified"],
         rows,
+        keep=["stamp"],  # `maps restore STAMP` needs it whole
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
@@ -105,7 +113,7 @@ def _verify(args: argparse.Namespace) -> int:
     problems = store.verify()
     versions = store.versions()
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "store": str(store.root),
                 "versions": len(versions),
@@ -154,7 +162,7 @@ def _restore(args: argparse.Namespace) -> int:
     store = _store(args)
     r = store.restore(args.stamp)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.version.stamp,
                 "restored_from": r.source.stamp,
@@ -165,8 +173,12 @@ def _restore(args: argparse.Namespace) -> int:
             }
         )
     else:
+        name_w = max([24, *(len(n) + 1 for n, _, _ in r.checksums)])
+        stamp_w = max(12, len(r.source.stamp))
+        printer.line(f"sha256 (first 12 hex digits) of the kept files now and in the manifest of {r.source.stamp}:")
+        printer.line(f"{'file':<{name_w}}{'kept now':<14}{r.source.stamp:<{stamp_w + 2}}check")
         for n, a, b in r.checksums:
-            printer.line(f"{n:<24} kept {a[:12]}  {r.source.stamp} {b[:12]}  {'equal' if a == b else 'DIFFERENT'}")
+            printer.line(f"{n:<{name_w}}{a[:12]:<14}{b[:12]:<{stamp_w + 2}}{'equal' if a == b else 'DIFFERENT'}")
         for n in r.removed:
             printer.line(f"removed stale {store.root / n} (not part of {r.source.stamp})")
         printer.line(
@@ -183,7 +195,7 @@ def _commit_remap(args: argparse.Namespace) -> int:
     store = _store(args)
     r = store.commit_remap(args.dir)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.version.stamp,
                 "identity": r.version.identity,
@@ -212,9 +224,7 @@ def _export(args: argparse.Namespace) -> int:
 
     r = export_store(_store(args), args.output)
     if args.json:
-        printer.emit_json(
-            {"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size}
-        )
+        emit_json({"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size})
     else:
         printer.line(
             f"{r.path}: {len(r.versions)} version(s) (kept {r.kept}), {len(r.extras)} other file(s), {_mb(r.size)}"
@@ -228,7 +238,7 @@ def _import(args: argparse.Namespace) -> int:
 
     r = import_bundle(_store(args), args.bundle, replace=args.replace)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.kept.stamp,
                 "identity": r.kept.identity,

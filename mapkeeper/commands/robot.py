@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 
 __all__ = ["register"]
 
@@ -62,7 +62,7 @@ def _mapper(args: argparse.Namespace) -> int:
     from mapkeeper.components.notify import setup_logging
 
     setup_logging(name="mapkeeper-mapper")
-    say = printer.warn if args.json else printer.line
+    say = printer.info if args.json else printer.line  # prompts and progress: stderr with --json
     result = first_map(
         _load(args),
         sim=args.sim,
@@ -73,7 +73,7 @@ def _mapper(args: argparse.Namespace) -> int:
         wait_s=args.wait,
     )
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "folder": str(result.folder),
                 "original": result.original,

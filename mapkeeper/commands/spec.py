@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mapkeeper.commands._common import add_json, emit_json
+
 if TYPE_CHECKING:
     from mapkeeper.schema import LoadedSpec
 
@@ -28,7 +30,7 @@ def _validate(args: argparse.Namespace) -> int:
 
     loaded = _load(args.spec, quiet=args.json)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "spec": str(loaded.path),
                 "sha256": loaded.sha256,
@@ -51,7 +53,7 @@ def _render(args: argparse.Namespace) -> int:
     if args.json:
         import hashlib
 
-        printer.emit_json(
+        emit_json(
             {
                 "spec": str(loaded.path),
                 "sha256": loaded.sha256,
@@ -73,11 +75,11 @@ def _diff(args: argparse.Namespace) -> int:
     from mapkeeper.render import diff_tree, render
 
     if not Path(args.dir).is_dir():
-        raise UsageError(f"{args.dir}: not a directory (give the folder `mapkeeper render --out` wrote)")
+        raise UsageError("not a directory (give the folder `mapkeeper render --out` wrote)", path=args.dir)
     loaded = _load(args.spec, quiet=args.json)
     drift = diff_tree(render(loaded), Path(args.dir))
     if args.json:
-        printer.emit_json(drift.to_json())
+        emit_json(drift.to_json())
     else:
         for entry in drift.changed:
             printer.line(entry.diff.rstrip("\n"))
@@ -101,7 +103,7 @@ def _import(args: argparse.Namespace) -> int:
 
     result = import_slam_yaml(args.slam_yaml, version=args.version)
     if args.json:
-        printer.emit_json(result.to_json())
+        emit_json(result.to_json())
         return 0
     for item in result.unknown:
         where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
@@ -147,7 +149,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "(rules the spec breaks on purpose) go to stderr. Exit 0 valid, 2 invalid.",
     )
     p.add_argument("spec", type=Path, help="robot spec YAML (e.g. specs/rosorin.yaml)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_validate)
 
     p = sub.add_parser(
@@ -159,7 +161,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("spec", type=Path, help="robot spec YAML")
     p.add_argument("--out", type=Path, required=True, help="output folder (created when missing)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout (path -> sha256)")
+    add_json(p, "print one JSON document on stdout (path -> sha256)")
     p.set_defaults(handler=_render)
 
     p = sub.add_parser(
@@ -171,7 +173,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("spec", type=Path, help="robot spec YAML")
     p.add_argument("dir", type=Path, help="folder with rendered files (layout of `mapkeeper render --out`)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_diff)
 
     p = sub.add_parser(
@@ -184,7 +186,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("slam_yaml", type=Path, help="the robot's slam.yaml")
     p.add_argument("--version", default="2.6.10", choices=["2.6.10"], help="slam_toolbox release (default 2.6.10)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_import)
 
     p = sub.add_parser(

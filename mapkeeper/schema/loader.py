@@ -14,7 +14,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from mapkeeper.errors import SpecError
+from mapkeeper.errors import ErrorItem, SpecError
 from mapkeeper.schema.models import RobotSpec, RuleErrors
 
 __all__ = ["LoadedSpec", "Located", "load_spec", "parse_spec"]
@@ -166,6 +166,7 @@ def parse_spec(text: str, path: Path) -> LoadedSpec:
         spec = RobotSpec.model_validate(data, context={"warnings": warnings, "lines": lines})
     except ValidationError as exc:
         problems: list[str] = []
+        items: list[ErrorItem] = []
         first_line: int | None = None
         seen: set[str] = set()
         for loc, raw_msg, err_type in _expand(exc):
@@ -176,10 +177,11 @@ def parse_spec(text: str, path: Path) -> LoadedSpec:
                 continue
             seen.add(item)
             problems.append(item)
+            items.append(ErrorItem(msg, str(path), line, _dotted(loc) or None))
             if first_line is None:
                 first_line = line
         summary = problems[0] if len(problems) == 1 else f"{path}: {len(problems)} problems\n  " + "\n  ".join(problems)
-        raise SpecError(summary, problems=problems, line=first_line) from None
+        raise SpecError(summary, problems=items, line=first_line) from None
     located = [Located(f, m, _line_for(lines, tuple(f.split(".")))) for f, m in warnings]
     digest = _sha256(text.encode("utf-8")).hexdigest()
     return LoadedSpec(spec=spec, path=path, sha256=digest, warnings=located, lines=lines)

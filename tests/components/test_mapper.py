@@ -81,6 +81,9 @@ def test_a_first_map_session_keeps_the_original_and_installs_the_kept_graph(tmp_
         assert (maps / f"room_20260928.{ext}").is_file()
     assert doc["posegraph_bytes"] == (maps / "room_20260928.posegraph").stat().st_size
     assert "mapping: /map received" in err
+    # --json: the prompt is an instruction for the person at the robot, a plain stderr line (not a warning)
+    assert any(ln.startswith("mapping: /map received") and "Drive the room" in ln for ln in err.splitlines())
+    assert "warning: mapping" not in err
     store = store_of(maps)
     kept = store.kept_version()
     assert kept is not None and kept.why == "first map"

@@ -100,9 +100,17 @@ def test_restore_prints_checksums_and_refuses_while_navigating(robot: tuple[Path
     r = run_cli("maps", "restore", first.stamp, "--spec", spec, env=env)
     assert r.code == 0, r.err
     assert f"restored {first.stamp} as the kept map" in r.out
-    line = next(ln for ln in r.out.splitlines() if ln.startswith("room.posegraph"))
+    lines = r.out.splitlines()
+    header = next(i for i, ln in enumerate(lines) if ln.startswith("file "))
+    assert lines[header - 1].startswith("sha256 (first 12 hex digits) of the kept files now and in the manifest")
+    assert lines[header].split() == ["file", "kept", "now", first.stamp, "check"]
+    line = next(ln for ln in lines if ln.startswith("room.posegraph"))
     digest = sha256(maps / f"{ORIGINAL}.posegraph")[:12]
-    assert line.split()[2] == digest and line.split()[4] == digest and line.endswith("equal")
+    assert line.split()[1:] == [digest, digest, "equal"]
+    # the columns line up under their heads
+    assert line.index(digest) == lines[header].index("kept now")
+    assert line.index(digest, line.index(digest) + 1) == lines[header].index(first.stamp)
+    assert line.index("equal") == lines[header].index("check")
     assert sha256(maps / "room.posegraph") == sha256(maps / f"{ORIGINAL}.posegraph")
 
 
@@ -192,3 +200,37 @@ def test_maps_dir_overrides_the_specs_directory(tmp_path: Path) -> None:
     r = run_cli("maps", "list", "--spec", REPO / "specs" / "rosorin.yaml", "--maps-dir", tmp_path, "--json")
     assert r.code == 0, r.err
     assert str(tmp_path.resolve()) in r.out
+
+
+@pytest.mark.parametrize("verb", ["list", "verify"])
+@pytest.mark.parametrize("kind", ["missing", "file"])
+def test_a_store_that_is_not_there_is_bad_input_naming_the_path(verb: str, kind: str, tmp_path: Path) -> None:
+    """Issue 13.4: a mistyped --maps-dir answered "0 version(s) checked: ok" with exit 0."""
+    where = tmp_path / "nonexistent"
+    if kind == "file":
+        where.write_text("not a folder\n", encoding="utf-8")
+    spec = REPO / "specs" / "rosorin.yaml"
+    r = run_cli("maps", verb, "--spec", spec, "--maps-dir", where)
+    assert r.code == 2, r.out + r.err
+    assert f"{where}: no map store here" in r.err and "--maps-dir" in r.err
+    assert ("is a file" in r.err) == (kind == "file")
+    assert "ok" not in r.out and "Traceback" not in r.err
+    r = run_cli("maps", verb, "--spec", write_spec(tmp_path / "robot.yaml", where), "--json")
+    assert r.code == 2
+    [error] = json.loads(r.out)["errors"]
+    assert error["file"] == str(where) and "maps.directory of" in error["message"]
+
+
+@pytest.mark.parametrize("columns", [80, 60, 40, 20])
+def test_list_never_cuts_a_stamp(robot: tuple[Path, Path, dict[str, str]], columns: int) -> None:
+    """Issue 13.6: on an 80-column terminal the table cut the stamp that `maps restore STAMP` needs."""
+    maps, spec, env = robot
+    _first_then_a_save(maps, graph=41_000, seed=2)
+    versions = make_store(maps).versions()
+    r = run_cli("maps", "list", "--spec", spec, env={**env, "COLUMNS": str(columns)})
+    assert r.code == 0, r.err
+    words = [ln.split() for ln in r.out.splitlines()]
+    for v in versions:
+        assert any(v.stamp in w for w in words), f"{v.stamp} whole on a line at {columns} columns:\n{r.out}"
+        assert any(v.identity in w for w in words), "nothing else is cut either"
+    assert "…" not in r.out
