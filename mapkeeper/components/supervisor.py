@@ -500,7 +500,14 @@ class Supervisor:
             return
         self.stopping = True
         self.state = "stopping"
-        out.append(Log("info", "stopping: no new saves; slam_toolbox back to localization"))
+        mode = "switching slam_toolbox to localization" if self.mode != "localization" else "staying in localization"
+        out.append(
+            Log(
+                "info",
+                "stopping: no further saves (a save under way finishes; what was mapped since the last save is "
+                f"not kept); {mode}",
+            )
+        )
         if self.confirmed and self.pose is not None and self.pose != self._pose_written and self.fit is not None:
             out.append(RememberPose(self.pose, self.fit, self._now))
             self._pose_written = self.pose

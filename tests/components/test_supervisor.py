@@ -16,6 +16,7 @@ from mapkeeper.components.supervisor import (
     Event,
     GraphResult,
     LoadGraph,
+    Log,
     MapMessage,
     ModeResult,
     Policy,
@@ -320,6 +321,28 @@ def test_shutdown_leaves_localization_flushes_the_pose_and_stops_without_saving(
     assert of(acts, RememberPose), "the last confirmed pose is flushed"
     assert isinstance(acts[-1], Stopped)
     assert mode_of(d) == "localization"
+
+
+def test_the_stopping_line_says_what_happens_to_saves_and_to_the_mode() -> None:
+    """Issue 13.8: "stopping: no new saves" read as "there were no new saves"; it says what happens now."""
+
+    def stopping_line(d: Driver) -> str:
+        logs = [a.message for a in d.send(Shutdown(d.t)) if isinstance(a, Log)]
+        [line] = [m for m in logs if m.startswith("stopping:")]
+        return line
+
+    mapping, _ = after_drive(Policy(stood_s=100.0))
+    assert mode_of(mapping) == "mapping"
+    line = stopping_line(mapping)
+    assert "no further saves (a save under way finishes; what was mapped since the last save is not kept)" in line
+    assert line.endswith("; switching slam_toolbox to localization")
+
+    plugged = Driver()
+    plugged.boot()
+    plugged.pose()
+    plugged.driver(plugged=True)
+    assert mode_of(plugged) == "localization"
+    assert stopping_line(plugged).endswith("; staying in localization")
 
 
 def test_shutdown_gives_up_when_slam_toolbox_does_not_answer() -> None:
