@@ -22,17 +22,21 @@ __all__ = ["register"]
 
 def _store(args: argparse.Namespace) -> MapStore:
     """The spec's store (or --maps-dir's); StoreError (exit 2) naming the path when the folder is not there."""
+    from mapkeeper.components.units import navigation_probe
     from mapkeeper.errors import StoreError
     from mapkeeper.schema import load_spec
     from mapkeeper.store import MapStore
 
     path = spec_path(args)
     assert path is not None
-    store = MapStore.from_spec(load_spec(path).with_maps_dir(args.maps_dir))
-    if not store.root.is_dir():  # else a mistyped path lists as an empty history and verifies "ok"
+    loaded = load_spec(path).with_maps_dir(args.maps_dir)
+    store = MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
+    try:
+        store.folder.require()
+    except StoreError as exc:  # else a mistyped path lists as an empty history and verifies "ok"
         what = "path is a file, not a folder" if store.root.exists() else "folder does not exist"
         source = "--maps-dir" if args.maps_dir is not None else f"maps.directory of {path}"
-        raise StoreError(f"no map store here: the {what} ({source})", path=store.root)
+        raise StoreError(f"no map store here: the {what} ({source})", path=exc.path) from None
     return store
 
 

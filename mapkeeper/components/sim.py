@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Literal
 
 from mapkeeper.components.backend import GraphSize, MatchType, Pose, wrap_angle
 from mapkeeper.errors import SlamError
+from mapkeeper.mapfolder import graph_files
 
 if TYPE_CHECKING:
     import numpy as np
@@ -89,24 +90,22 @@ class SimParams:
 
     @classmethod
     def from_spec(cls, spec: RobotSpec) -> SimParams:
-        """Parameters as the spec's slam.yaml would set them: the override's value, else the derived value
-        (max_laser_range from lidar.range_max, as the spec's slam table derives it), else the stock one."""
+        """Parameters as the spec's slam.yaml sets them: the spec's resolved slam parameter set (overrides,
+        values derived from the lidar, stock values), resolved once by the loader."""
+        slam = spec.resolved_slam
 
-        def value(name: str, default: float) -> float:
-            o = spec.slam.overrides.get(name)
-            if o is not None and isinstance(o.value, int | float) and not isinstance(o.value, bool):
-                return float(o.value)
-            return default
+        def value(name: str) -> float:
+            return float(slam.value(name))
 
         return cls(
-            max_laser_range=value("max_laser_range", float(spec.lidar.range_max)),
-            resolution=value("resolution", 0.05),
-            minimum_travel_distance=value("minimum_travel_distance", 0.5),
-            minimum_travel_heading=value("minimum_travel_heading", 0.5),
-            correlation_search_space_dimension=value("correlation_search_space_dimension", 0.5),
-            correlation_search_space_resolution=value("correlation_search_space_resolution", 0.01),
-            loop_search_space_dimension=value("loop_search_space_dimension", 8.0),
-            loop_search_space_resolution=value("loop_search_space_resolution", 0.05),
+            max_laser_range=value("max_laser_range"),
+            resolution=value("resolution"),
+            minimum_travel_distance=value("minimum_travel_distance"),
+            minimum_travel_heading=value("minimum_travel_heading"),
+            correlation_search_space_dimension=value("correlation_search_space_dimension"),
+            correlation_search_space_resolution=value("correlation_search_space_resolution"),
+            loop_search_space_dimension=value("loop_search_space_dimension"),
+            loop_search_space_resolution=value("loop_search_space_resolution"),
         )
 
     def grid_bytes(self) -> int:
@@ -223,40 +222,40 @@ class SimGraphError(Exception):
 
 def read_graph(base: str | Path, params: SimParams) -> LoadedGraph:
     """Read a pair the simulator wrote; SimGraphError when either file is missing, short or mismatched."""
-    base = str(base)
+    pg_file, data_file = graph_files(str(base))
     try:
-        pg = Path(base + ".posegraph").read_bytes()
-        data = Path(base + ".data").read_bytes()
+        pg = Path(pg_file).read_bytes()
+        data = Path(data_file).read_bytes()
     except OSError as exc:
         raise SimGraphError(f"cannot open {exc.filename}: {exc.strerror}") from exc
     head = _header()
-    for name, blob in (("posegraph", pg), ("data", data)):
+    for name, blob in ((pg_file, pg), (data_file, data)):
         if not blob.startswith(head):
-            raise SimGraphError(f"{base}.{name}: not a boost binary archive (invalid signature)")
+            raise SimGraphError(f"{name}: not a boost binary archive (invalid signature)")
     off = len(head)
     meta = struct.Struct("<6s8sQddd")
     if len(pg) < off + meta.size:
-        raise SimGraphError(f"{base}.posegraph: input stream error (truncated)")
+        raise SimGraphError(f"{pg_file}: input stream error (truncated)")
     magic, tag, count, ox, oy, oyaw = meta.unpack_from(pg, off)
     if magic != _SIM_MAGIC:
-        raise SimGraphError(f"{base}.posegraph: unsupported archive content")
+        raise SimGraphError(f"{pg_file}: unsupported archive content")
     off += meta.size
     node_bytes = params.posegraph_node_bytes()
     expect = off + count * node_bytes + params.grid_bytes()
     if len(pg) != expect:
-        raise SimGraphError(f"{base}.posegraph: input stream error ({len(pg)} bytes, expected {expect})")
+        raise SimGraphError(f"{pg_file}: input stream error ({len(pg)} bytes, expected {expect})")
     nodes: list[SimNode] = []
     for i in range(count):
         nid, phantom, spoiled, x, y, yaw, tx, ty, tyaw = _NODE.unpack_from(pg, off + i * node_bytes)
         nodes.append(SimNode(nid, Pose(x, y, yaw), Pose(tx, ty, tyaw), bool(phantom), bool(spoiled)))
     dmeta = struct.Struct("<8sQ")
     if len(data) < len(head) + dmeta.size:
-        raise SimGraphError(f"{base}.data: input stream error (truncated)")
+        raise SimGraphError(f"{data_file}: input stream error (truncated)")
     dtag, dcount = dmeta.unpack_from(data, len(head))
     if len(data) != len(head) + dmeta.size + dcount * params.data_node_bytes():
-        raise SimGraphError(f"{base}.data: input stream error (truncated)")
+        raise SimGraphError(f"{data_file}: input stream error (truncated)")
     if dtag != tag or dcount != count:
-        raise SimGraphError(f"{base}.data does not belong to {base}.posegraph (not from the same save)")
+        raise SimGraphError(f"{data_file} does not belong to {pg_file} (not from the same save)")
     return LoadedGraph(nodes, Pose(ox, oy, oyaw), tag)
 
 
@@ -471,7 +470,8 @@ class SimSlamToolbox:
         g = self._graph
         head = _header()
         node_bytes = p.posegraph_node_bytes()
-        with Path(filename + ".posegraph").open("wb") as f:  # in place, like karto: a crash truncates it
+        pg_file, data_file = graph_files(filename)
+        with Path(pg_file).open("wb") as f:  # in place, like karto: a crash truncates it
             f.write(head)
             f.write(struct.pack("<6s8sQddd", _SIM_MAGIC, tag, len(g.nodes), g.origin.x, g.origin.y, g.origin.yaw))
             for i, n in enumerate(g.nodes):
@@ -489,7 +489,7 @@ class SimSlamToolbox:
                     raise SlamError("/slam_toolbox/serialize_map: no answer (the node died)")
             f.write(bytes(p.grid_bytes()))
         dnode = p.data_node_bytes()
-        with Path(filename + ".data").open("wb") as f:
+        with Path(data_file).open("wb") as f:
             f.write(head)
             f.write(struct.pack("<8sQ", tag, len(g.nodes)))
             for n in g.nodes:
