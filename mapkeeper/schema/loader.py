@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from mapkeeper.errors import SpecError
+from mapkeeper.errors import ErrorItem, SpecError
 from mapkeeper.schema._types import has_control
 from mapkeeper.schema.models import RobotSpec
 from mapkeeper.schema.resolve import resolve_slam
@@ -319,6 +319,7 @@ def _loc(dotted: str) -> Loc:
 def _spec_error(path: Path, found: list[tuple[Loc, str]], lines: dict[Loc, int]) -> SpecError:
     """One SpecError listing every problem as ``file:line: field: why`` (duplicates dropped)."""
     problems: list[str] = []
+    items: list[ErrorItem] = []  # the same problems with their parts, for --json
     first_line: int | None = None
     for loc, msg in found:
         line = _line_for(lines, loc)
@@ -326,10 +327,11 @@ def _spec_error(path: Path, found: list[tuple[Loc, str]], lines: dict[Loc, int])
         if item in problems:
             continue
         problems.append(item)
+        items.append(ErrorItem(msg, str(path), line, _dotted(loc) or None))
         if first_line is None:
             first_line = line
     summary = problems[0] if len(problems) == 1 else f"{path}: {len(problems)} problems\n  " + "\n  ".join(problems)
-    return SpecError(summary, problems=problems, line=first_line)
+    return SpecError(summary, problems=items, line=first_line)
 
 
 def parse_spec(text: str, path: Path) -> LoadedSpec:
