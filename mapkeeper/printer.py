@@ -12,7 +12,10 @@ import json
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    import rich.console
 
 __all__ = ["Progress", "emit_json", "error", "info", "json_documents", "line", "progress", "table", "warn"]
 
@@ -86,9 +89,9 @@ def table(
     each row becomes a record: its ``keep`` values (else its first) as a heading, then the other
     cells as ``column: value`` pairs on indented lines.
     """
-    from rich.console import Console
     from rich.table import Table
 
+    Console = _console_class()
     cells = [["" if v is None else str(v) for v in r] for r in rows]
     width = _width()
     t = Table(title=title, show_lines=False)
@@ -154,9 +157,21 @@ def progress(description: str, total: float | None, *, enabled: bool = True) -> 
     if not enabled or not sys.stderr.isatty():
         yield _Silent()
         return
-    from rich.console import Console
+    Console = _console_class()
     from rich.progress import Progress as RichProgress
 
     with RichProgress(console=Console(stderr=True), transient=True) as prog:
         task = prog.add_task(description, total=total)
         yield _RichProgress(prog, task)
+
+
+def _console_class() -> type[rich.console.Console]:
+    """rich's Console, except that a closed stdout reaches the CLI's one boundary (mapkeeper/cli.py, exit 141)
+    as BrokenPipeError instead of rich's own ``SystemExit(1)`` (rich.console.Console.on_broken_pipe)."""
+    from rich.console import Console
+
+    class _Console(Console):
+        def on_broken_pipe(self) -> None:
+            raise BrokenPipeError
+
+    return _Console

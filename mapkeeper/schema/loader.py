@@ -178,8 +178,9 @@ class _Checker:
         self.visiting: set[int] = set()
 
     def fail(self, node: yaml.Node, loc: Loc, why: str) -> SpecError:
-        item = Located(_dotted(loc), why, node.start_mark.line + 1).format(self.path)
-        return SpecError(item, problems=[item], line=node.start_mark.line + 1)
+        line = node.start_mark.line + 1
+        item = Located(_dotted(loc), why, line).format(self.path)
+        return SpecError(item, problems=[ErrorItem(why, str(self.path), line, _dotted(loc) or None)], line=line)
 
     def visit(self, node: yaml.Node, loc: Loc, depth: int) -> int:
         """The size of ``node`` with its aliases expanded."""
