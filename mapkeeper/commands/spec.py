@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mapkeeper.commands._common import add_json, emit_json
+
 if TYPE_CHECKING:
     from mapkeeper.schema import LoadedSpec
 
@@ -28,7 +30,7 @@ def _validate(args: argparse.Namespace) -> int:
 
     loaded = _load(args.spec, quiet=args.json)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "spec": str(loaded.path),
                 "sha256": loaded.sha256,
@@ -51,7 +53,7 @@ def _render(args: argparse.Namespace) -> int:
     if args.json:
         import hashlib
 
-        printer.emit_json(
+        emit_json(
             {
                 "spec": str(loaded.path),
                 "sha256": loaded.sha256,
@@ -73,11 +75,11 @@ def _diff(args: argparse.Namespace) -> int:
     from mapkeeper.render import diff_tree, render
 
     if not Path(args.dir).is_dir():
-        raise UsageError(f"{args.dir}: not a directory (give the folder `mapkeeper render --out` wrote)")
+        raise UsageError("not a directory (give the folder `mapkeeper render --out` wrote)", path=args.dir)
     loaded = _load(args.spec, quiet=args.json)
     drift = diff_tree(render(loaded), Path(args.dir))
     if args.json:
-        printer.emit_json(drift.to_json())
+        emit_json(drift.to_json())
     else:
         for entry in drift.changed:
             printer.line(entry.diff.rstrip("\n"))
@@ -97,7 +99,7 @@ def _import(args: argparse.Namespace) -> int:
     import yaml
 
     from mapkeeper import printer
-    from mapkeeper.errors import SpecError, UsageError
+    from mapkeeper.errors import UsageError
     from mapkeeper.schema.slam import DERIVED
     from mapkeeper.schema.slam_import import import_slam_yaml
 
@@ -108,18 +110,11 @@ def _import(args: argparse.Namespace) -> int:
             raise UsageError(f"--var {item!r}: give NAME=VALUE (e.g. --var namespace=robot1)")
         launch_vars[name] = value
     src = args.slam_yaml
-    try:
-        result = import_slam_yaml(src, version=args.version, node=args.node, launch_vars=launch_vars)
-    except SpecError as exc:
-        if not args.json:
-            raise
-        where = exc.path if exc.path is not None else src
-        error = {"file": str(where), "line": exc.line, "field": None, "message": exc.message}
-        printer.emit_json({"ok": False, "source": str(src), "errors": [error]})
-        return 2
+    result = import_slam_yaml(src, version=args.version, node=args.node, launch_vars=launch_vars)
     if args.json:
-        printer.emit_json(result.to_json())
-        return 0 if result.ok else 2
+        emit_json(result.to_json())  # with errors, the boundary below adds nothing to stdout
+        result.raise_errors()
+        return 0
 
     def at(line: int | None) -> str:
         return f"{src}:{line}" if line else str(src)
@@ -137,11 +132,7 @@ def _import(args: argparse.Namespace) -> int:
         for m in result.not_set:
             if m["imported"]:
                 printer.warn(f"  {m['name']}: {m['message']}")
-    if not result.ok:
-        for e in result.errors:
-            printer.error(f"{at(e['line'])}: {e['field']}: {e['message']}")
-        printer.error(f"{src}: {len(result.errors)} value(s) the node would refuse or ignore: nothing imported")
-        return 2
+    result.raise_errors()
     blocks = ", ".join(f"{b['name']} (line {b['lines'][0]})" for b in result.blocks)
     lines = [
         f"# imported from {src} for node {result.node} (blocks: {blocks}) against the stock slam_toolbox "
@@ -166,11 +157,13 @@ def _import(args: argparse.Namespace) -> int:
 
 def _schema(args: argparse.Namespace) -> int:
     from mapkeeper import printer
-    from mapkeeper.errors import CheckFailed
-    from mapkeeper.fsutil import atomic_write_text
+    from mapkeeper.errors import CheckFailed, UsageError
+    from mapkeeper.fsutil import atomic_write_text, make_parent_folders
     from mapkeeper.schema.jsonschema import SCHEMA_PATH, schema_text
 
     target = Path(args.out) if args.out else SCHEMA_PATH
+    if target.is_dir():
+        raise UsageError(f"{target}: is a directory: --out names the schema file to write (e.g. robot.schema.json)")
     text = schema_text()
     if args.check:
         current = target.read_text(encoding="utf-8") if target.exists() else ""
@@ -178,6 +171,7 @@ def _schema(args: argparse.Namespace) -> int:
             raise CheckFailed(f"{target} is stale: run `mapkeeper schema`")
         printer.line(f"{target}: up to date")
         return 0
+    make_parent_folders(target)  # the CLI's output-path rule (fsutil)
     atomic_write_text(target, text)
     printer.line(f"wrote {target}")
     return 0
@@ -192,7 +186,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "(rules the spec breaks on purpose) go to stderr. Exit 0 valid, 2 invalid.",
     )
     p.add_argument("spec", type=Path, help="robot spec YAML (e.g. specs/rosorin.yaml)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_validate)
 
     p = sub.add_parser(
@@ -204,7 +198,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("spec", type=Path, help="robot spec YAML")
     p.add_argument("--out", type=Path, required=True, help="output folder (created when missing)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout (path -> sha256)")
+    add_json(p, "print one JSON document on stdout (path -> sha256)")
     p.set_defaults(handler=_render)
 
     p = sub.add_parser(
@@ -216,7 +210,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("spec", type=Path, help="robot spec YAML")
     p.add_argument("dir", type=Path, help="folder with rendered files (layout of `mapkeeper render --out`)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_diff)
 
     p = sub.add_parser(
@@ -244,7 +238,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         metavar="NAME=VALUE",
         help="value of a launch argument used as $(var NAME) in the file (default: empty)",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_import)
 
     p = sub.add_parser(

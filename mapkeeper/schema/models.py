@@ -12,7 +12,7 @@ set to the spec, which carries it as :attr:`RobotSpec.resolved_slam`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
@@ -20,13 +20,20 @@ from mapkeeper.schema._types import (
     AbsPath,
     Bytes,
     FrameId,
+    HostName,
     Meters,
     MetersPositive,
+    PackageName,
+    ParamName,
     Ratio,
     SafeName,
     Seconds,
+    StrictChoice,
+    Text,
     TopicName,
     UnitName,
+    WatchdogSeconds,
+    refuse_control,
 )
 from mapkeeper.schema.slam import ResolvedSlam
 
@@ -49,29 +56,26 @@ __all__ = [
     "Topics",
 ]
 
-ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
+ParamValue = bool | int | float | Text | list[float] | list[int] | list[Text]
 """A value a ROS parameter may take in YAML (checked against the declared type by the slam table)."""
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True, defer_build=True)
+    # strict: no coercion between YAML's types (`history: true` is not 1, `enabled: 1` not true, "10" not 10);
+    # an integer still counts where a float is expected.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, validate_default=True, defer_build=True)
 
 
 class RobotInfo(_Model):
     """Who the robot is and where its generated files live on it."""
 
     name: SafeName = Field(description="robot name; used in comments, unit descriptions and file names")
-    host: str = Field(
-        min_length=1,
-        pattern=r"^[A-Za-z0-9][A-Za-z0-9.-]*$",
-        description="inventory host name (Ansible inventory_hostname)",
-    )
+    host: HostName = Field(description="inventory host name (Ansible inventory_hostname)")
     user: SafeName = Field(description="Linux user that runs ROS on the robot")
     home: AbsPath = Field(description="that user's home directory")
     ros_distro: Literal["humble"] = Field("humble", description="ROS 2 distribution on the robot")
     workspace: AbsPath = Field(description="colcon workspace that holds the generated package files")
-    package: str = Field(
-        pattern=r"^[a-z][a-z0-9_]*$",
+    package: PackageName = Field(
         description="ROS package (in the workspace) that installs config/ and launch/ (REP 144 name)",
     )
 
@@ -79,7 +83,7 @@ class RobotInfo(_Model):
 class Lidar(_Model):
     """The lidar as the hardware and its reader really behave."""
 
-    model: str = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
+    model: Text = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
     scan_topic: TopicName = Field("/scan", description="LaserScan topic slam_toolbox subscribes to")
     range_min: Meters = Field(
         ge=0, description="the reader's range_min: readings nearer are the robot's own body (self-returns)"
@@ -116,7 +120,7 @@ class SlamOverride(_Model):
     value: ParamValue | None = Field(
         None, description="new value; omit for a derived parameter to keep the derived value and add a reason"
     )
-    reason: str = Field(min_length=1, pattern=r"^[^\n#]*$", description="why (written as `# <robot>: <reason>`)")
+    reason: Text = Field(min_length=1, pattern=r"^[^#]*$", description="why (written as `# <robot>: <reason>`)")
 
     @field_validator("value", mode="before")
     @classmethod
@@ -126,6 +130,10 @@ class SlamOverride(_Model):
             raise ValueError(f"{v!r}: a parameter list holds numbers or strings only")
         if isinstance(v, dict):
             raise ValueError("a slam_toolbox parameter value is a scalar or a list, not a mapping")
+        # checked here once: inside the union every member would report its own mismatch
+        for s in v if isinstance(v, list) else [v]:
+            if isinstance(s, str):
+                refuse_control(s)
         return v
 
 
@@ -145,10 +153,10 @@ class Slam(_Model):
         "graph at the start pose. seed: map_file_name + map_start_pose at launch (the first scan becomes a "
         "permanent node before any supervisor call)",
     )
-    overrides: dict[str, SlamOverride] = Field(
+    overrides: dict[ParamName, SlamOverride] = Field(
         default_factory=dict, description="parameters changed against the stock set, each with a reason"
     )
-    kept_map_parameters: dict[str, SlamOverride] = Field(
+    kept_map_parameters: dict[ParamName, SlamOverride] = Field(
         default_factory=dict,
         description="extra parameters passed only to the kept-map node in the navigation launch",
     )
@@ -186,7 +194,7 @@ class KeepoutMaskYaml(_Model):
     """Values written into the mask's map_server YAML."""
 
     mode: Literal["scale", "trinary", "raw"] = Field("scale", description="map_server mode of the mask")
-    negate: Literal[0, 1] = Field(0, description="0: black = occupied = keepout")
+    negate: Annotated[Literal[0, 1], StrictChoice] = Field(0, description="0: black = occupied = keepout")
     occupied_thresh: Ratio = Field(0.65)
     free_thresh: Ratio = Field(0.25)
 
@@ -204,13 +212,16 @@ class Keepout(_Model):
     """The room's keepout mask: how it is made and where Nav2 applies it."""
 
     enabled: bool = Field(True, description="serve the mask and add the filter when the mask file exists")
-    home: tuple[Meters, Meters] = Field(description="flood-fill seed point in the map frame (home)")
+    # strict=False only so that a YAML list becomes the tuple; the two numbers stay strict (Meters)
+    home: tuple[Meters, Meters] = Field(strict=False, description="flood-fill seed point in the map frame (home)")
     free_rule: Literal["pixel", "nav2"] = Field(
         "pixel",
         description="pixel: image value >= free_min is free (the seed); nav2: free under the map's YAML",
     )
     free_min: int = Field(250, ge=1, le=255, description="pixel value from which a cell counts as free")
-    connectivity: Literal[4, 8] = Field(4, description="flood-fill neighbourhood (the seed used 4)")
+    connectivity: Annotated[Literal[4, 8], StrictChoice] = Field(
+        4, description="flood-fill neighbourhood (the seed used 4)"
+    )
     mask: KeepoutMaskYaml = Field(default_factory=KeepoutMaskYaml)
     costmaps: list[Literal["global_costmap", "local_costmap"]] = Field(
         default_factory=lambda: list[Literal["global_costmap", "local_costmap"]](["global_costmap"]),
@@ -306,7 +317,7 @@ class Services(_Model):
     navigation: UnitName = Field(description="always-on navigation (slam_toolbox on the kept graph + Nav2)")
     exploration: UnitName = Field(description="exploration / remap runs")
     supervisor: UnitName = Field(description="mapkeeper supervise")
-    watchdog_s: Seconds = Field(30.0, description="WatchdogSec of the supervisor unit")
+    watchdog_s: WatchdogSeconds = Field(30.0, description="WatchdogSec of the supervisor unit")
     supervisor_backend: Literal["ros2", "sim"] = Field(
         "ros2",
         description="ros2: talk to slam_toolbox over rclpy (robots); sim: the slam_toolbox 2.6.10 simulator "
@@ -336,7 +347,7 @@ class Topics(_Model):
 class RobotSpec(_Model):
     """One robot: the single source of truth for every file mapkeeper renders and every rule it enforces."""
 
-    spec_version: Literal[1] = Field(1, description="version of this spec format")
+    spec_version: Annotated[Literal[1], StrictChoice] = Field(1, description="version of this spec format")
     robot: RobotInfo
     lidar: Lidar
     frames: Frames

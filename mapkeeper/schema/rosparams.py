@@ -569,14 +569,9 @@ def read_param_file(
     The YAML is composed by the spec loader (the same limits and error messages), then interpreted
     by rcl's rules; SpecError names the file and line of anything rcl would refuse.
     """
-    from mapkeeper.schema.loader import compose_node
+    from mapkeeper.schema.loader import compose_node, read_text_file
 
-    try:
-        raw = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SpecError("no such file", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f"cannot read: {exc}", path=path) from None
+    raw = read_text_file(Path(path), "parameter")
     text, notes = substitute_launch_vars(raw, launch_vars or {})
     root = compose_node(text, Path(path))
     return text, parse_param_text(root, Path(path)), notes
