@@ -8,14 +8,14 @@ string, repeated node keys are refused by a strict loader and merged by rcl), so
 this module follows the upstream code instead. Humble sources, /work/rosws/src:
 
 - rcl/rcl_yaml_param_parser/src/parse.c (rcl 5.3.7)
-  - ``parse_file_events`` (740-905): the event loop. A key at node level that does
-    not start with ``ros__parameters`` is appended to the node namespace (608-621);
+  - ``parse_file_events`` (739-905): the event loop. A key at node level that does
+    not start with ``ros__parameters`` is appended to the node namespace (617-627);
     ``ros__parameters`` closes the node name, validates it (636-646), finds or adds
     the node (648, ``find_node`` 1008-1045: a name seen before gets its earlier
     entry, so repeated blocks merge) and removes the last name from the namespace
     (654). A mapping below ``ros__parameters`` prefixes its keys with ``name.``
-    (665-725). Aliases are refused (888-891), sequences may not be keys (817-829)
-    and must hold scalars of one type (parse.c 294-300 and the same check per type).
+    (665-725). Aliases are refused (879-882), sequences may not be keys (819-829)
+    and must hold scalars of one type (294-299, 335-340, 376-381, 420-425).
   - ``get_value`` (74-207): plain scalars are bools (Y/y/yes/true/on ... 90-135),
     then ``strtoll(value, 0)`` integers (137-156, so ``0x1F`` and octal ``017``),
     then ``strtod`` doubles (158-201, so ``1e-3``, ``.5``, ``inf``; out of range
@@ -25,7 +25,7 @@ this module follows the upstream code instead. Humble sources, /work/rosws/src:
     token must be ``**``, ``*`` or a valid namespace, and the last token ``*``,
     ``**`` or a valid node name (rmw/src/validate_namespace.c, validate_node_name.c).
 - rcl/rcl_yaml_param_parser/src/namespace.c: ``add_name_to_ns`` (19-85) joins with
-  ``/`` unless the namespace already ends with it; ``rem_name_from_ns`` (87-153)
+  ``/`` unless the namespace already ends with it; ``rem_name_from_ns`` (89-154)
   cuts at the last separator.
 - rclcpp/src/rclcpp/parameter_map.cpp ``parameter_map_from`` (33-89): a block name
   gets a leading ``/``; ``/*`` is replaced by ``(/\\w+)`` (so ``/**`` becomes
@@ -37,8 +37,10 @@ this module follows the upstream code instead. Humble sources, /work/rosws/src:
 - launch_ros/launch_ros/parameter_descriptions.py ``ParameterFile.evaluate``
   (227-247): with ``allow_substs=True`` the whole text goes through launch's
   substitution parser first, so ``$(var namespace)/slam_toolbox:`` becomes
-  ``/slam_toolbox:`` for an empty namespace. Without it the key reaches rcl as is
-  and fails its name validation (the node does not start).
+  ``/slam_toolbox:`` for an empty namespace. A plain path in ``Node(parameters=[...])``
+  becomes ``ParameterFile(path)`` without substitutions (utilities/normalize_parameters.py
+  191): the key then reaches rcl as is and fails its name validation (the node does not
+  start), so a file holding ``$(var ...)`` keys was launched with substitutions.
 """
 
 from __future__ import annotations
@@ -59,7 +61,6 @@ __all__ = [
     "Entry",
     "Resolved",
     "RosValue",
-    "kind_of",
     "matches",
     "parse_param_text",
     "rcl_scalar",
@@ -155,25 +156,6 @@ class Resolved:
     ignored: tuple[Block, ...]
     shadowed: tuple[tuple[str, RosValue, RosValue], ...]
     """``(name, earlier, later)`` for parameters set by more than one matching block: the later wins."""
-
-
-def kind_of(value: Any) -> Kind | None:
-    """The ROS type a Python value stands for (None for anything a parameter cannot hold)."""
-    if isinstance(value, bool):
-        return "bool"
-    if isinstance(value, int):
-        return "integer"
-    if isinstance(value, float):
-        return "double"
-    if isinstance(value, str):
-        return "string"
-    if isinstance(value, list) and value:
-        inner = {kind_of(v) for v in value}
-        if len(inner) == 1:
-            (k,) = inner
-            if k in ("bool", "integer", "double", "string"):
-                return f"{k}_array"  # type: ignore[return-value]
-    return None
 
 
 def _strtod(text: str) -> float | None:
@@ -370,7 +352,7 @@ def substitute_launch_vars(text: str, launch_vars: dict[str, str]) -> tuple[str,
 
 
 class _Rcl:
-    """The state of parse.c's ``parse_file_events`` (740-905) and its namespace tracker (namespace.c)."""
+    """The state of parse.c's ``parse_file_events`` (739-905) and its namespace tracker (namespace.c)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -391,7 +373,7 @@ class _Rcl:
     def fail(self, message: str, line: int) -> SpecError:
         return SpecError(f"rcl cannot parse this parameter file: {message}", path=self.path, line=line)
 
-    # namespace.c add_name_to_ns (19-85) / rem_name_from_ns (87-153)
+    # namespace.c add_name_to_ns (19-85) / rem_name_from_ns (89-154)
     @staticmethod
     def _add(ns: str | None, count: int, name: str, sep: str) -> tuple[str, int]:
         if count == 0 or ns is None:
@@ -408,7 +390,7 @@ class _Rcl:
         return (ns[:cut] if cut >= 0 else ns), count - 1
 
     def key(self, value: str, line: int) -> None:
-        """parse.c ``parse_key`` (585-735)."""
+        """parse.c ``parse_key`` (583-735)."""
         if not value:
             raise self.fail(f"No key at line {line}", line)
         if self.map_level == 1:
