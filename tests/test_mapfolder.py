@@ -80,11 +80,17 @@ def _docstrings(tree: ast.AST) -> set[int]:
     return ids
 
 
+NOT_MAP_FOLDER = {"mapkeeper/bags/reader.py"}
+"""Modules whose ``'data'`` is something else: rosbag2's sqlite ``messages.data`` column."""
+
+
 def spellings(root: Path = PACKAGE) -> list[str]:
     """``file:line: constant`` for every code string (docstrings aside) that spells a name rule."""
     found: list[str] = []
     for path in sorted(root.rglob("*.py")):
         if path.name == "mapfolder.py" and path.parent == root:
+            continue
+        if str(path.relative_to(REPO)) in NOT_MAP_FOLDER:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"))
         docs = _docstrings(tree)

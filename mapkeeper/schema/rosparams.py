@@ -555,7 +555,7 @@ def read_param_file(
 
     raw = read_text_file(Path(path), "parameter")
     text, notes = substitute_launch_vars(raw, launch_vars or {})
-    root = compose_node(text, Path(path))
+    root = compose_node(text, Path(path), ros_params=True)
     return text, parse_param_text(root, Path(path)), notes
 
 

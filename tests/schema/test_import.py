@@ -417,20 +417,18 @@ def test_files_rcl_refuses_are_exit_2_in_a_real_process(tmp_path: Path) -> None:
 
 
 def test_an_alias_bomb_and_a_400_digit_value_are_refused(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    """The spec loader's limits apply to import too (mapkeeper/schema/loader.py compose_node)."""
+    """Through the spec loader's composition (compose_node, ros_params=True): its limits, and rcl's own
+    rules for what is not a limit: any alias refused (parse.c:879), a 400-digit number a string."""
     levels = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     levels += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 12)]
     src = _bad(tmp_path, "".join(f"    {line}\n" for line in levels))
     code, out, err = cli(capsys, "import", src)
     assert code == 2 and out == ""
-    assert f"{src}:" in err and "alias bomb" in err
-    src = _bad(tmp_path, "    throttle_scans: " + "9" * 400 + "\n")
-    code, out, err = cli(capsys, "import", src, "--json")
-    assert code == 2
-    [e] = json.loads(out)["errors"]
-    assert e["line"] == 3 and e["field"] == "slam_toolbox.ros__parameters.throttle_scans"
-    assert "400 digits" in e["message"]
-    src = _bad(tmp_path, "    max_laser_range: " + "1" * 400 + ".0\n")  # a float: PyYAML reads inf, rcl a string
-    code, _, err = cli(capsys, "import", src)
-    assert code == 2
-    assert "max_laser_range: declared as double, but rcl reads a string '111" in err
+    assert f"{src}:3:" in err and "Will not support aliasing" in err
+    for value in ("9" * 400, "1" * 400 + ".0"):  # strtoll / strtod set ERANGE: rcl keeps a string
+        src = _bad(tmp_path, f"    throttle_scans: {value}\n")
+        code, out, err = cli(capsys, "import", src, "--json")
+        assert code == 2
+        [e] = json.loads(out)["errors"]
+        assert e["line"] == 3 and e["field"] == "throttle_scans"
+        assert e["message"].startswith(f"declared as integer, but rcl reads a string '{value[:10]}")
