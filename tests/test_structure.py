@@ -37,7 +37,6 @@ GENERATED_MARK = "DO NOT EDIT: generated"
 LONG_MODULES: dict[str, str] = {
     # module -> owner. Remove the entry with the fix. (bags/checks.py was split for issue 12.6.)
     "mapkeeper/maps/io.py": "maps engineer (grew with the hostile-input checks: split the YAML and image readers)",
-    "mapkeeper/schema/rosparams.py": "import engineer (rcl's parameter-file reader, new: split)",
 }
 LONG_FUNCTIONS: dict[str, str] = {
     # "module:function" -> owner. Remove the entry with the fix.
