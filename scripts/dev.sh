@@ -100,17 +100,23 @@ make_venv() {
 }
 
 # systemd-python (optional) builds from source against libsystemd; without the headers (not root) it
-# is skipped and the notify tests skip instead of failing the whole set-up. Retried once they exist.
+# is skipped and the notify tests skip instead of failing the whole set-up. Retried once the headers
+# exist; a build that failed is retried only by the next full set-up (not on every run).
 systemd_python() {
+  local log="$VENV/systemd-python.log"
   "$VENV/bin/python" -c 'import systemd.daemon' 2>/dev/null && return 0
+  if [ "${1:-}" = quiet ] && [ -e "$log" ]; then return 0; fi
   if ! pkg-config --exists libsystemd 2>/dev/null || ! command -v gcc >/dev/null; then
     [ "${1:-}" = quiet ] ||
       say "systemd-python skipped: needs libsystemd-dev, pkg-config, gcc, python3-dev; the notify tests skip"
     return 0
   fi
   say "building systemd-python against libsystemd"
-  "$VENV/bin/python" -m pip install -q "systemd-python>=234" >"$VENV/systemd-python.log" 2>&1 ||
-    say "systemd-python did not build (see $VENV/systemd-python.log); the notify tests skip"
+  if "$VENV/bin/python" -m pip install -q "systemd-python>=234" >"$log" 2>&1; then
+    rm -f "$log"
+  else
+    say "systemd-python did not build (see $log); the notify tests skip"
+  fi
 }
 
 # The virtualenv with mapkeeper (editable) and the extra $1 (test, or dev = test + linters). Set-up

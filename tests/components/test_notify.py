@@ -80,7 +80,7 @@ def test_supervise_sends_ready_watchdog_status_and_stops_cleanly(
         p.proc.send_signal(signal.SIGTERM)
         assert "STOPPING=1" in read_until(s, {"STOPPING=1"})
         assert p.proc.wait(timeout=60) == 0
-        assert "slam_toolbox back to localization" in p.output()
+        assert "stopping: no further saves" in p.output()
     finally:
         p.close()
 
