@@ -44,7 +44,7 @@ def _print_report(r: BagReport) -> None:
     comp = f", {r.compression}" if r.compression else ""
     printer.line(
         f"{r.bag}: ROS {r.ros} bag ({r.storage}{comp}), {r.messages} messages, {r.duration_s:.1f} s, "
-        f"{r.size_bytes / 1e6:.1f} MB; checked against {r.settings.spec or 'stock values (no spec)'}"
+        f"{r.size_bytes / 1e6:.1f} MB; checked against {r.settings.against}"
     )
     printer.table(
         "topics",
@@ -89,6 +89,8 @@ def _map(args: argparse.Namespace) -> int:
             f"{result.yaml_path}: {result.width}x{result.height} @ {result.resolution:g} m from {args.topic} "
             f"at {result.offset_s:.3f} s ({result.index + 1} of {result.count} maps), image {result.image_path.name}"
         )
+        for text in result.warnings:
+            printer.warn(text)
     return 0
 
 
