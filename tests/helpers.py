@@ -26,6 +26,7 @@ __all__ = [
     "need_root",
     "need_tool",
     "run_cli",
+    "run_cli_into_closed_pipe",
     "shared_path",
 ]
 
@@ -105,3 +106,29 @@ def run_cli(
         check=False,
     )
     return CliResult(proc.returncode, proc.stdout, proc.stderr)
+
+
+def run_cli_into_closed_pipe(
+    *args: str | os.PathLike[str], cwd: Path | None = None, env: Mapping[str, str] | None = None
+) -> CliResult:
+    """`mapkeeper ARGS` with stdout a pipe whose reader is gone before it writes (``| head -1``, made certain)."""
+    full_env = dict(os.environ)
+    full_env["PYTHONPATH"] = str(REPO) + os.pathsep + full_env.get("PYTHONPATH", "")
+    full_env.pop("MAPKEEPER_SPEC", None)
+    full_env.update(env or {})
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "mapkeeper", *map(str, args)],
+            cwd=cwd or REPO,
+            env=full_env,
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+    finally:
+        os.close(write_end)
+    return CliResult(proc.returncode, "", proc.stderr)

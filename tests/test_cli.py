@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
+from tests.helpers import run_cli, run_cli_into_closed_pipe
 
 
 def test_version() -> None:
@@ -177,32 +177,10 @@ def test_a_check_that_printed_its_document_prints_no_second_one(
     ],
 )
 def test_a_reader_that_went_away_ends_the_command_quietly(args: tuple[str, ...], tmp_path: Path) -> None:
-    """Issue 13.7: `| head -1` gave a BrokenPipeError traceback about one run in three.
-
-    Made certain here: stdout is a pipe whose reader is closed before the command writes anything.
-    """
-    import os
-    import subprocess
-    import sys
-
-    from tests.helpers import REPO
-
-    read_end, write_end = os.pipe()
-    os.close(read_end)
-    try:
-        proc = subprocess.run(
-            [sys.executable, "-m", "mapkeeper", *(a.format(tmp=tmp_path) for a in args)],
-            cwd=REPO,
-            stdout=write_end,
-            stderr=subprocess.PIPE,
-            text=True,
-            timeout=60,
-            check=False,
-        )
-    finally:
-        os.close(write_end)
-    assert proc.returncode == 141, proc.stderr  # as a command killed by SIGPIPE
-    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr and "Exception ignored" not in proc.stderr
+    """Issue 13.7: `| head -1` gave a BrokenPipeError traceback about one run in three."""
+    r = run_cli_into_closed_pipe(*(a.format(tmp=tmp_path) for a in args))
+    assert r.code == 141, r.err  # as a command killed by SIGPIPE
+    assert "Traceback" not in r.err and "BrokenPipe" not in r.err and "Exception ignored" not in r.err
 
 
 def test_json_is_printed_only_through_the_helper() -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mapkeeper.store import Version
-from tests.helpers import REPO, run_cli
+from tests.helpers import REPO, run_cli, run_cli_into_closed_pipe
 from tests.store.storekit import (
     ORIGINAL,
     fake_systemctl,
@@ -234,3 +234,12 @@ def test_list_never_cuts_a_stamp(robot: tuple[Path, Path, dict[str, str]], colum
         assert any(v.stamp in w for w in words), f"{v.stamp} whole on a line at {columns} columns:\n{r.out}"
         assert any(v.identity in w for w in words), "nothing else is cut either"
     assert "…" not in r.out
+
+
+def test_list_into_a_closed_pipe_ends_quietly(robot: tuple[Path, Path, dict[str, str]]) -> None:
+    """The table is drawn by rich, which turns a broken pipe into its own exit 1 unless the CLI's boundary gets it."""
+    maps, spec, env = robot
+    _first_then_a_save(maps, graph=41_000, seed=2)
+    for columns in ("200", "40"):  # the rich table, and the records that replace it on a narrow terminal
+        r = run_cli_into_closed_pipe("maps", "list", "--spec", spec, env={**env, "COLUMNS": columns})
+        assert r.code == 141 and "Traceback" not in r.err and "Exception ignored" not in r.err, r.err
