@@ -125,7 +125,8 @@ def test_a_day_of_the_robot(tmp_path: Path, maps_dir: Path) -> None:
         assert v3 is not None and v3 != before_kill and v3.previous == before_kill.stamp
         check_store(store)
         assert p.terminate() == 0
-        assert "stopping: no further saves" in p.output()
+        [stop] = [ln for ln in p.output().splitlines() if "stopping: no further saves" in ln]
+        assert stop.endswith(("switching slam_toolbox to localization", "staying in localization"))
     finally:
         p.close()
     check_store(store)

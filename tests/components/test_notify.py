@@ -80,7 +80,8 @@ def test_supervise_sends_ready_watchdog_status_and_stops_cleanly(
         p.proc.send_signal(signal.SIGTERM)
         assert "STOPPING=1" in read_until(s, {"STOPPING=1"})
         assert p.proc.wait(timeout=60) == 0
-        assert "stopping: no further saves" in p.output()
+        [stop] = [ln for ln in p.output().splitlines() if "stopping: no further saves" in ln]
+        assert stop.endswith(("switching slam_toolbox to localization", "staying in localization"))
     finally:
         p.close()
 
