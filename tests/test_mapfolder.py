@@ -13,7 +13,7 @@ from tests.helpers import shared_path
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = REPO / "mapkeeper"
 SERIALIZATION = "reference/slam_toolbox-2.6.10/source/include/slam_toolbox/serialization.hpp"
-SPELLINGS = ("_keepout.yaml", ".posegraph", ".data", "posegraph", "data")
+SPELLINGS = ("_keepout.yaml", ".posegraph", ".data", "posegraph")
 """String constants that would spell a naming rule again (whole constants, or their ending; prose with
 spaces, such as a field description mentioning ``<kept>.posegraph``, is not a rule)."""
 

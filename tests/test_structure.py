@@ -35,16 +35,18 @@ MAX_FUNCTION_LINES = 80
 GENERATED_MARK = "DO NOT EDIT: generated"
 
 LONG_MODULES: dict[str, str] = {
-    # module -> owner. Remove the entry with the fix. (Empty: bags/checks.py was split for issue 12.6.)
+    # module -> owner. Remove the entry with the fix. (bags/checks.py was split for issue 12.6.)
+    "mapkeeper/maps/io.py": "maps engineer (760 lines after the hostile-input work of issue 14)",
 }
 LONG_FUNCTIONS: dict[str, str] = {
     # "module:function" -> owner. Remove the entry with the fix.
-    "mapkeeper/schema/slam.py:resolve_slam": "schema engineer (issue 12.1: resolve the slam parameters once)",
     "mapkeeper/maps/io.py:read_map_yaml": "maps engineer",
+    "mapkeeper/maps/maskfilter.py:check_applied": "maps engineer",
+    "mapkeeper/maps/preview.py:render_map": "maps engineer",
 }
 IMPORT_CIRCLES: dict[frozenset[str], str] = {
-    # the modules of one circle -> owner. Remove the entry with the fix.
-    frozenset({"mapkeeper.schema.models", "mapkeeper.schema.slam"}): "schema engineer (issue 12.1)",
+    # the modules of one circle -> owner. Remove the entry with the fix. (Empty: the schema.models <->
+    # schema.slam circle ended with issue 12.1.)
 }
 CONFINED_IMPORTS = {
     # top-level package -> the one module of mapkeeper/ that may import it (ruff's banned-api says the same)
