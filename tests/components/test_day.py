@@ -125,7 +125,8 @@ def test_a_day_of_the_robot(tmp_path: Path, maps_dir: Path) -> None:
         assert v3 is not None and v3 != before_kill and v3.previous == before_kill.stamp
         check_store(store)
         assert p.terminate() == 0
-        assert "slam_toolbox back to localization" in p.output()
+        out = p.output()
+        assert "stopping: no further saves" in out and "; switching slam_toolbox to localization" in out
     finally:
         p.close()
     check_store(store)

@@ -6,6 +6,7 @@ import contextlib
 import importlib.util
 import logging
 import os
+import re
 import signal
 import socket
 import time
@@ -80,7 +81,8 @@ def test_supervise_sends_ready_watchdog_status_and_stops_cleanly(
         p.proc.send_signal(signal.SIGTERM)
         assert "STOPPING=1" in read_until(s, {"STOPPING=1"})
         assert p.proc.wait(timeout=60) == 0
-        assert "slam_toolbox back to localization" in p.output()
+        stopping = r"stopping: no further saves .*; (switching slam_toolbox to|staying in) localization"
+        assert re.search(stopping, p.output())
     finally:
         p.close()
 
