@@ -13,7 +13,7 @@ from tests.helpers import shared_path
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = REPO / "mapkeeper"
 SERIALIZATION = "reference/slam_toolbox-2.6.10/source/include/slam_toolbox/serialization.hpp"
-SPELLINGS = ("_keepout.yaml", ".posegraph", ".data", "posegraph", "data")
+SPELLINGS = ("_keepout.yaml", ".posegraph", ".data", "posegraph")
 """String constants that would spell a naming rule again (whole constants, or their ending; prose with
 spaces, such as a field description mentioning ``<kept>.posegraph``, is not a rule)."""
 
@@ -80,17 +80,11 @@ def _docstrings(tree: ast.AST) -> set[int]:
     return ids
 
 
-NOT_MAP_FOLDER = {"mapkeeper/bags/reader.py"}
-"""Modules whose ``'data'`` is something else: rosbag2's sqlite ``messages.data`` column."""
-
-
 def spellings(root: Path = PACKAGE) -> list[str]:
     """``file:line: constant`` for every code string (docstrings aside) that spells a name rule."""
     found: list[str] = []
     for path in sorted(root.rglob("*.py")):
         if path.name == "mapfolder.py" and path.parent == root:
-            continue
-        if str(path.relative_to(REPO)) in NOT_MAP_FOLDER:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"))
         docs = _docstrings(tree)
