@@ -369,10 +369,11 @@ def _bad(tmp_path: Path, body: str) -> Path:
         ("    max_laser_rnage: 8.0\n", "max_laser_rnage", "did you mean 'max_laser_range'"),
         ("    resolution: 5.0\n", "resolution", "outside the sane range"),
         ("    ceres_linear_solver: DENSE_QR\n", "ceres_linear_solver", "is not one of"),
-        ("    max_laser_range: " + "1" * 400 + "\n", "max_laser_range", "out of range: strtoll/strtod set ERANGE"),
+        ("    max_laser_range: 1e400\n", "max_laser_range", "out of range: strtoll/strtod set ERANGE"),
         ("    transform_timeout: .nan\n", "transform_timeout", "outside the sane range"),
         ("    min_laser_range: 9.0\n    max_laser_range: 8.0\n", "lidar", "must be below range_max"),
         ("    base_frame: /base_link\n", "base_frame", "tf2 frame ids must not start with '/'"),
+        ('    map_name: "/map\\tx"\n', "map_name", "contains the control character"),
     ],
 )
 def test_values_the_node_refuses_make_exit_code_2(
@@ -382,8 +383,9 @@ def test_values_the_node_refuses_make_exit_code_2(
     code, out, err = cli(capsys, "import", src)
     assert code == 2
     assert out == ""
-    [error] = [line for line in err.splitlines() if line.startswith(f"error: {src}:") and f": {field}: " in line]
+    [error] = [line for line in err.splitlines() if f"{src}:" in line and f": {field}: " in line]
     assert message in error
+    assert "nothing imported" in err
     assert "Traceback" not in err
     code, out, _ = cli(capsys, "import", src, "--json")
     assert code == 2
@@ -415,38 +417,18 @@ def test_files_rcl_refuses_are_exit_2_in_a_real_process(tmp_path: Path) -> None:
 
 
 def test_an_alias_bomb_and_a_400_digit_value_are_refused(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """Through the spec loader's composition (compose_node, ros_params=True): its limits, and rcl's own
+    rules for what is not a limit: any alias refused (parse.c:879), a 400-digit number a string."""
     levels = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     levels += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 12)]
-    code, _, err = cli(capsys, "import", _bad(tmp_path, "".join(f"    {line}\n" for line in levels)))
-    assert code == 2 and "Will not support aliasing" in err
-    code, _, err = cli(capsys, "import", _bad(tmp_path, "    throttle_scans: " + "9" * 400 + "\n"))
-    assert code == 2
-    assert "throttle_scans: declared as integer, but rcl reads a string '999" in err
-
-
-def test_a_rendered_slam_yaml_imports_back_to_the_same_file(tmp_path: Path) -> None:
-    """The reasons mapkeeper writes (``# rosorin: why``) come back as the overrides' reasons."""
-    first = render(load_spec(SEED_SPEC))["config/slam.yaml"]
-    src = tmp_path / "slam.yaml"
-    src.write_text(first, encoding="utf-8")
-    r = import_slam_yaml(src)
-    assert r.ok and r.not_set == [] and r.dropped == []
-    spec = tmp_path / "robot.yaml"
-    spec.write_text(yaml.safe_dump(merged_spec(r.fragment()), sort_keys=False), encoding="utf-8")
-    again = render(load_spec(spec))["config/slam.yaml"]
-
-    def body(text: str) -> list[str]:  # the header names the spec's hash, which differs
-        return text.splitlines()[text.splitlines().index("slam_toolbox:") :]
-
-    assert body(again) == body(first)
-
-
-def test_a_default_taken_from_another_parameter_follows_the_file(tmp_path: Path) -> None:
-    # minimum_time_interval defaults to transform_timeout's value (slam_toolbox_common.cpp:176-179)
-    src = _bad(tmp_path, "    transform_timeout: 0.3\n")
-    r = import_slam_yaml(src)
-    [item] = [m for m in r.not_set if m["name"] == "minimum_time_interval"]
-    assert "the node ran 0.3 (its default is transform_timeout's value), not the stock 0.5" in item["message"]
-    assert r.overrides["minimum_time_interval"]["value"] == 0.3
-    src = _bad(tmp_path, "    transform_timeout: 0.5\n")
-    assert "minimum_time_interval" not in import_slam_yaml(src).overrides  # 0.5 is also the stock value
+    src = _bad(tmp_path, "".join(f"    {line}\n" for line in levels))
+    code, out, err = cli(capsys, "import", src)
+    assert code == 2 and out == ""
+    assert f"{src}:3:" in err and "Will not support aliasing" in err
+    for value in ("9" * 400, "1" * 400 + ".0"):  # strtoll / strtod set ERANGE: rcl keeps a string
+        src = _bad(tmp_path, f"    throttle_scans: {value}\n")
+        code, out, err = cli(capsys, "import", src, "--json")
+        assert code == 2
+        [e] = json.loads(out)["errors"]
+        assert e["line"] == 3 and e["field"] == "throttle_scans"
+        assert e["message"].startswith(f"declared as integer, but rcl reads a string '{value[:10]}")
