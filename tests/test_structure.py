@@ -39,12 +39,11 @@ LONG_MODULES: dict[str, str] = {
 }
 LONG_FUNCTIONS: dict[str, str] = {
     # "module:function" -> owner. Remove the entry with the fix.
-    "mapkeeper/schema/slam.py:resolve_slam": "schema engineer (issue 12.1: resolve the slam parameters once)",
     "mapkeeper/maps/io.py:read_map_yaml": "maps engineer",
 }
 IMPORT_CIRCLES: dict[frozenset[str], str] = {
     # the modules of one circle -> owner. Remove the entry with the fix.
-    frozenset({"mapkeeper.schema.models", "mapkeeper.schema.slam"}): "schema engineer (issue 12.1)",
+    # (Empty: schema/models.py and schema/slam.py no longer need each other, issue 12.1.)
 }
 CONFINED_IMPORTS = {
     # top-level package -> the one module of mapkeeper/ that may import it (ruff's banned-api says the same)
