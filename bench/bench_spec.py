@@ -4,6 +4,10 @@ Each command runs as a fresh interpreter (what a user, a playbook or CI pays), i
 baseline `python -c "import pydantic, jinja2, yaml"` measured in the same run, and is reported as the
 ratio of medians to that baseline. Targets: validate <= 1.6x, render <= 2.0x.
 
+A fleet's CI validates every robot's spec in one process (`mapkeeper validate specs/*.yaml`): 100
+specs (the seed's, each with its own robot and host name) in at most 3x the time of one spec's cold
+validate, measured side by side in the same run.
+
 Two clocks: the CPU time of the process (user + system, from wait4), which stays meaningful on a
 machine shared with other jobs, and wall time. The verdict uses CPU time; wall time is printed
 beside it. Run it on a quiet machine to trust the wall-time ratios too.
@@ -24,6 +28,21 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 TARGETS = {"validate": 1.6, "render": 2.0}
+FLEET = 100
+FLEET_TARGET = 3.0  # validate of FLEET specs against validate of one, both cold
+
+
+def _fleet(folder: Path) -> list[str]:
+    """FLEET copies of the seed spec, each a robot of its own (name, host)."""
+    folder.mkdir()
+    seed = (REPO / "specs" / "rosorin.yaml").read_text(encoding="utf-8")
+    paths = []
+    for i in range(FLEET):
+        text = seed.replace("name: rosorin", f"name: robot{i:03d}").replace("host: rosorin-wifi", f"host: r{i:03d}")
+        path = folder / f"robot{i:03d}.yaml"
+        path.write_text(text, encoding="utf-8")
+        paths.append(str(path))
+    return paths
 
 
 def _run(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
@@ -61,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             "baseline": [py, "-c", "import pydantic, jinja2, yaml"],
             "validate": [*cli, "validate", "specs/rosorin.yaml"],
             "render": [*cli, "render", "specs/rosorin.yaml", "--out", str(Path(tmp) / "out")],
+            "fleet": [*cli, "validate", *_fleet(Path(tmp) / "fleet")],
         }
         for cmd in commands.values():  # warm-up: page cache, .pyc files, compiled templates
             _run(cmd, env)
@@ -87,6 +107,16 @@ def main(argv: list[str] | None = None) -> int:
             f"{name:9} cpu {c * 1000:6.1f} ms = {ratio:.2f}x   wall {w * 1000:6.1f} ms = {w / base_wall:.2f}x   "
             f"(target <= {target}x) {'ok' if ratio <= target else 'OVER TARGET'}"
         )
+    c = statistics.median(cpu["fleet"])
+    w = statistics.median(wall["fleet"])
+    one_cpu, one_wall = statistics.median(cpu["validate"]), statistics.median(wall["validate"])
+    ratio = c / one_cpu
+    ok &= ratio <= FLEET_TARGET
+    print(
+        f"validate of {FLEET} specs in one process: cpu {c * 1000:6.1f} ms = {ratio:.2f}x one spec's validate   "
+        f"wall {w * 1000:6.1f} ms = {w / one_wall:.2f}x   (target <= {FLEET_TARGET}x) "
+        f"{'ok' if ratio <= FLEET_TARGET else 'OVER TARGET'}"
+    )
     return 0 if ok else 1
 
 

@@ -196,9 +196,7 @@ def _check(args: argparse.Namespace) -> int:
         notes.append(f"navigation looks for {expected.name} next to {args.map.name}, not {args.mask.name}")
     problems = report.problems
     if args.json:
-        emit_json(
-            {"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary, "nav2": report.doc}
-        )
+        emit_json({"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary, "nav2": report.doc})
     else:
         printer.line(
             f"mask {mask.width}x{mask.height} res {mask.resolution:g} origin {human(mask.origin[0], 3)} "

@@ -26,21 +26,44 @@ def _load(path: Path, *, quiet: bool = False) -> LoadedSpec:
 
 
 def _validate(args: argparse.Namespace) -> int:
+    """Validate every spec given, in one process: one line per spec on stdout, its problems (and, without
+    --json, its warnings) on stderr; with --json one document for all. Exit 2 when any spec is invalid."""
     from mapkeeper import printer
+    from mapkeeper.errors import SpecError
+    from mapkeeper.schema import load_spec
 
-    loaded = _load(args.spec, quiet=args.json)
-    if args.json:
-        emit_json(
+    results: list[dict[str, Any]] = []
+    for path in args.specs:
+        try:
+            loaded = load_spec(path)
+        except SpecError as exc:
+            items = exc.items()
+            for item in items:
+                printer.error(item.format())
+            results.append({"spec": str(path), "ok": False, "errors": [i.to_json() for i in items], "warnings": []})
+            if not args.json:
+                printer.line(f"{path}: invalid ({len(items)} problem{'s' if len(items) != 1 else ''})")
+            continue
+        warnings = [w.format(loaded.path) for w in loaded.warnings]
+        robot = loaded.spec.robot.name
+        results.append(
             {
                 "spec": str(loaded.path),
+                "ok": True,
+                "robot": robot,
                 "sha256": loaded.sha256,
-                "robot": loaded.spec.robot.name,
-                "warnings": [w.format(loaded.path) for w in loaded.warnings],
+                "errors": [],
+                "warnings": warnings,
             }
         )
-    else:
-        printer.line(f"{loaded.path}: robot {loaded.spec.robot.name} is valid (spec {loaded.short_hash})")
-    return 0
+        if not args.json:
+            for w in warnings:
+                printer.warn(w)
+            printer.line(f"{loaded.path}: robot {robot} is valid (spec {loaded.short_hash})")
+    ok = all(r["ok"] for r in results)
+    if args.json:
+        emit_json({"ok": ok, "errors": [e for r in results for e in r["errors"]], "specs": results})
+    return 0 if ok else 2
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -147,11 +170,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     """Register validate, render, diff, import and schema."""
     p = sub.add_parser(
         "validate",
-        help="check a robot spec; exit 0 valid, 2 invalid (nothing is written)",
-        description="Load and check a robot spec: every error names the file, line and field; warnings "
-        "(rules the spec breaks on purpose) go to stderr. Exit 0 valid, 2 invalid.",
+        help="check robot specs; exit 0 all valid, 2 any invalid (nothing is written)",
+        description="Load and check one or more robot specs in one process (a fleet's CI: "
+        "`mapkeeper validate specs/*.yaml`): one line per spec on stdout; every error names the file, "
+        "line and field and goes to stderr, as do warnings. --json: one document with every spec. "
+        "Exit 0 when all are valid, 2 when any is not.",
     )
-    p.add_argument("spec", type=Path, help="robot spec YAML (e.g. specs/rosorin.yaml)")
+    p.add_argument("specs", type=Path, nargs="+", metavar="spec", help="robot spec YAML (e.g. specs/rosorin.yaml)")
     add_json(p)
     p.set_defaults(handler=_validate)
 

@@ -178,8 +178,7 @@ class _Checker:
         self.visiting: set[int] = set()
 
     def fail(self, node: yaml.Node, loc: Loc, why: str) -> SpecError:
-        item = Located(_dotted(loc), why, node.start_mark.line + 1).format(self.path)
-        return SpecError(item, problems=[item], line=node.start_mark.line + 1)
+        return SpecError(why, path=self.path, line=node.start_mark.line + 1, field=_dotted(loc) or None)
 
     def visit(self, node: yaml.Node, loc: Loc, depth: int) -> int:
         """The size of ``node`` with its aliases expanded."""

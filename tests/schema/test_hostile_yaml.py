@@ -42,7 +42,7 @@ def test_an_alias_bomb_is_refused_in_well_under_a_second(tmp_path: Path) -> None
     r = run_cli("validate", bomb, timeout=20)
     assert r.code == 2, r.err
     assert r.err.startswith(f"error: {bomb}:") and "alias bomb" in r.err
-    assert "Traceback" not in r.err and r.out == ""
+    assert "Traceback" not in r.err and r.out == f"{bomb}: invalid (1 problem)\n"
 
 
 def test_a_recursive_alias_is_refused() -> None:
