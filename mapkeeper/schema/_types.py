@@ -72,11 +72,21 @@ def _whole(pattern: re.Pattern[str], v: str) -> bool:
     return pattern.fullmatch(v) is not None
 
 
+NAME_MAX_CHARS = 200
+"""Names become file names (with suffixes such as ``_keepout.yaml``) under Linux's 255-byte NAME_MAX, and
+unit names (``.service`` added) under systemd's UNIT_NAME_MAX of 256 (src/basic/unit-name.h)."""
+
+
 def _safe_name(v: str) -> str:
     if not _whole(_SAFE, v) or ".." in v:
         raise ValueError(
             f"{v!r} is not safe as a file or unit name: use letters, digits, '_', '-', '.' only "
             "(no path separators, spaces or shell metacharacters)"
+        )
+    if len(v) > NAME_MAX_CHARS:
+        raise ValueError(
+            f"{len(v)} characters: names become file names (with suffixes such as _keepout.yaml), "
+            f"which Linux limits to 255 bytes; use at most {NAME_MAX_CHARS}"
         )
     return v
 

@@ -236,3 +236,20 @@ def test_paths_must_be_normalised_absolute_paths(old: str, value: str, field: st
     with pytest.raises(SpecError) as exc:
         parse_spec(_spec_text(old, new), Path("robot.yaml"))
     assert f": {field}: {value!r} is not a normalised absolute path" in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("old", "field"),
+    [("  base: rosorin-base\n", "services.base"), ("  kept: room\n", "maps.kept"), ("  name: rosorin\n", "robot.name")],
+)
+def test_a_name_too_long_for_a_file_or_unit_is_refused_before_anything_is_written(
+    old: str, field: str, tmp_path: Path
+) -> None:
+    """A 300-character unit name made render write 8 of its 12 files before the 9th failed (issue 14.8)."""
+    spec = tmp_path / "robot.yaml"
+    spec.write_text(_spec_text(old, old.split(":", maxsplit=1)[0] + ": " + "u" * 300 + "\n"), encoding="utf-8")
+    out = tmp_path / "out"
+    r = run_cli("render", spec, "--out", out)
+    assert r.code == 2, r.err
+    assert f": {field}: 300 characters: names become file names" in r.err
+    assert not out.exists()
