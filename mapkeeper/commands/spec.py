@@ -135,8 +135,9 @@ def _import(args: argparse.Namespace) -> int:
     src = args.slam_yaml
     result = import_slam_yaml(src, version=args.version, node=args.node, launch_vars=launch_vars)
     if args.json:
-        emit_json(result.to_json())
-        return 0 if result.ok else 2
+        emit_json(result.to_json())  # with errors, the boundary below adds nothing to stdout
+        result.raise_errors()
+        return 0
 
     def at(line: int | None) -> str:
         return f"{src}:{line}" if line else str(src)
@@ -154,11 +155,7 @@ def _import(args: argparse.Namespace) -> int:
         for m in result.not_set:
             if m["imported"]:
                 printer.warn(f"  {m['name']}: {m['message']}")
-    if not result.ok:
-        for e in result.errors:
-            printer.error(f"{at(e['line'])}: {e['field']}: {e['message']}")
-        printer.error(f"{src}: {len(result.errors)} value(s) the node would refuse or ignore: nothing imported")
-        return 2
+    result.raise_errors()
     blocks = ", ".join(f"{b['name']} (line {b['lines'][0]})" for b in result.blocks)
     lines = [
         f"# imported from {src} for node {result.node} (blocks: {blocks}) against the stock slam_toolbox "

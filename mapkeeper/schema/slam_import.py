@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mapkeeper.errors import SpecError
+from mapkeeper.errors import ErrorItem, SpecError
 from mapkeeper.schema.rosparams import (
     PARAMS_KEY,
     RosValue,
@@ -138,6 +138,18 @@ class ImportResult:
         if differ:
             text += f", {len(differ)} differ and are imported with the code default the node really used:"
         return text
+
+    def raise_errors(self) -> None:
+        """SpecError (exit 2) listing every value the node or the spec refuses (and unknown names); else nothing."""
+        if self.ok:
+            return
+        items = [ErrorItem(e["message"], self.source, e["line"], e["field"]) for e in self.errors]
+        raise SpecError(
+            f"{len(items)} value(s) the node or the spec would refuse, nothing imported:\n  "
+            + "\n  ".join(i.format() for i in items),
+            path=self.source,
+            problems=items,
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The whole result as one JSON document (``ok`` and ``errors`` as every --json error document)."""
