@@ -19,7 +19,20 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Pose2D", "ScanView", "TfEdge", "is_cdr_le", "read_odometry", "read_scan", "read_tf", "yaw_of"]
+__all__ = [
+    "Pose2D",
+    "ScanView",
+    "TfEdge",
+    "is_cdr_le",
+    "read_odometry",
+    "read_scan",
+    "read_tf",
+    "usable_pose",
+    "yaw_of",
+]
+
+QUATERNION_NORMALIZATION_TOLERANCE = 10e-3  # tf2 buffer_core.cpp line 63
+MAX_POSITION_M = 1e7  # a planar position beyond 10,000 km is no robot's
 
 _U32 = struct.Struct("<I")
 _STAMP_LEN = struct.Struct("<iII")  # header.stamp.sec, .nanosec, frame_id length
@@ -41,7 +54,7 @@ class ScanView(NamedTuple):
 
 
 class Pose2D(NamedTuple):
-    """A planar pose read from Odometry or a transform: header stamp, frames, x, y, yaw."""
+    """A planar pose read from Odometry or a transform: header stamp, frames, x, y, yaw (see :func:`usable_pose`)."""
 
     stamp_ns: int
     frame_id: str
@@ -49,6 +62,7 @@ class Pose2D(NamedTuple):
     x: float
     y: float
     yaw: float
+    usable: bool = True
 
 
 class TfEdge(NamedTuple):
@@ -60,11 +74,27 @@ class TfEdge(NamedTuple):
     x: float
     y: float
     yaw: float
+    usable: bool = True  # False: tf2 would ignore it (see usable_pose)
 
 
 def is_cdr_le(raw: bytes | memoryview) -> bool:
     """Whether ``raw`` starts with the little-endian plain CDR encapsulation header (00 01)."""
     return len(raw) >= 4 and raw[0] == 0 and raw[1] == 1
+
+
+def usable_pose(position: tuple[float, float, float], rotation: tuple[float, float, float, float]) -> bool:
+    """Whether a pose is one tf2 would take: no NaN, a quaternion of norm 1 within 10e-3.
+
+    tf2's BufferCore::setTransform ignores a transform with a NaN value ("TF_NAN_INPUT") or a
+    denormalized quaternion ("TF_DENORMALIZED_QUATERNION"), geometry2 tf2/src/buffer_core.cpp lines
+    232-262. Positions must also be finite and within MAX_POSITION_M here, since the motion checks
+    compute with them (tf2 itself lets an infinite translation through).
+    """
+    if not all(map(math.isfinite, (*position, *rotation))):
+        return False
+    if abs(position[0]) > MAX_POSITION_M or abs(position[1]) > MAX_POSITION_M:
+        return False
+    return abs(sum(q * q for q in rotation) - 1.0) < QUATERNION_NORMALIZATION_TOLERANCE
 
 
 def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -107,8 +137,8 @@ def read_odometry(raw: bytes) -> Pose2D | None:
     (clen,) = _U32.unpack_from(raw, pos)
     child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
     pos = _align(pos + 4 + clen, 8)
-    x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
-    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw))
+    x, y, z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
+    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw), usable_pose((x, y, z), (qx, qy, qz, qw)))
 
 
 def read_tf(raw: bytes) -> list[TfEdge] | None:
@@ -128,7 +158,8 @@ def read_tf(raw: bytes) -> list[TfEdge] | None:
         (clen,) = u32(raw, pos)
         child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
         pos = 4 + ((pos + 4 + clen + 7 - 4) & ~7)
-        x, y, _z, qx, qy, qz, qw = pose(raw, pos)
+        x, y, z, qx, qy, qz, qw = pose(raw, pos)
         pos += 56
-        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw_of(qx, qy, qz, qw)))
+        ok = usable_pose((x, y, z), (qx, qy, qz, qw))
+        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw_of(qx, qy, qz, qw), ok))
     return edges

@@ -341,6 +341,18 @@ def _driver_state(ev: Evidence) -> Verdict | None:
     return Verdict("warn", f"{bad} message(s) on {ev.settings.driver_topic} without a JSON 'plugged' bool")
 
 
+def _unusable(ev: Evidence) -> Verdict | None:
+    counts = ev.recording.unusable
+    if not counts:
+        return None
+    text = ", ".join(f"{n} {kind}" for kind, n in sorted(counts.items()))
+    return Verdict(
+        "warn",
+        f"{text} left out (NaN or absurd values, a denormalized quaternion, a self or unnamed TF link; "
+        "tf2 ignores such transforms too)",
+    )
+
+
 CHECKS: tuple[CheckUnit, ...] = (
     CheckUnit("tf odom -> base", _tf_odom_base),
     CheckUnit("tf map -> odom", _tf_map_odom),
@@ -351,5 +363,6 @@ CHECKS: tuple[CheckUnit, ...] = (
     CheckUnit("phantom motion", _phantom_motion),
     CheckUnit("motion while plugged in", _plugged_motion),
     CheckUnit("driver state", _driver_state),
+    CheckUnit("unusable messages", _unusable),
 )
 """Every check, in the order the report lists them."""

@@ -9,6 +9,7 @@ grow with the bag beyond a few numbers per link and topic.
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -153,6 +154,18 @@ class ScanStats:
         )
 
 
+def _usable_geometry(view: _cdr.ScanView) -> bool:
+    """Whether a scan's angles and limits can place its beams (finite, a step between 0 and one turn)."""
+    step = abs(view.angle_increment)
+    return (
+        math.isfinite(view.angle_min)
+        and abs(view.angle_min) <= 4 * math.pi
+        and 0.0 < step <= 2 * math.pi
+        and math.isfinite(view.range_min)
+        and math.isfinite(view.range_max)
+    )
+
+
 class Recording:
     """What the pass over one bag collected; :meth:`run` reads the bag once.
 
@@ -175,6 +188,7 @@ class Recording:
         self.phantom = PhantomDetector()
         self.plugged = PluggedMotion()
         self.bad_state = 0
+        self.unusable: Counter[str] = Counter()  # messages the motion checks cannot use, by kind
         scan_topics = sorted(t for t, m in self.types.items() if m == LASER_SCAN)
         wanted = settings.motion_scan_topic
         self.motion_scan = wanted if wanted in scan_topics else (scan_topics[0] if len(scan_topics) == 1 else None)
@@ -234,7 +248,9 @@ class Recording:
         def handle(ns: int, raw: bytes) -> None:
             view = decode(raw)
             stats.add(view)
-            if is_motion:
+            if not _usable_geometry(view):
+                self.unusable["scan(s)"] += 1
+            elif is_motion:
                 if view.frame_id != self.scan_frame:
                     self.scan_frame = view.frame_id
                     self._update_mount()
@@ -256,7 +272,9 @@ class Recording:
         def handle(ns: int, raw: bytes) -> None:
             pose = decode(raw)
             self.odom_frames[(pose.frame_id, pose.child_frame_id)] += 1
-            if is_motion:
+            if not pose.usable:
+                self.unusable["odometry pose(s)"] += 1
+            elif is_motion:
                 if pose.child_frame_id != self.odom_child:
                     self.odom_child = pose.child_frame_id
                     self._update_mount()
@@ -271,6 +289,11 @@ class Recording:
 
         def handle(ns: int, raw: bytes) -> None:
             for e in decode(raw, msgtype):
+                if not e.usable or e.parent == e.child or not e.parent or not e.child:
+                    # tf2 ignores these (NaN, denormalized quaternion, self transform, empty frame):
+                    # they never become a link (geometry2 tf2/src/buffer_core.cpp lines 209-262)
+                    self.unusable["transform(s)"] += 1
+                    continue
                 key = (e.parent, e.child)
                 link = links.get(key)
                 if link is None:
@@ -293,7 +316,7 @@ class Recording:
         def handle(ns: int, raw: bytes) -> None:
             try:
                 state = json.loads(self.decode.string(raw))
-            except ValueError:
+            except (ValueError, RecursionError):  # not JSON, or nested deeper than the parser goes
                 self.bad_state += 1
                 return
             if isinstance(state, dict) and isinstance(state.get("plugged"), bool):

@@ -96,9 +96,9 @@ class Decoders:
             return pose
         m = self._bag.deserialize(raw, ODOMETRY)
         p, q = m.pose.pose.position, m.pose.pose.orientation
-        return _cdr.Pose2D(
-            _stamp_ns(m.header), m.header.frame_id, m.child_frame_id, p.x, p.y, _cdr.yaw_of(q.x, q.y, q.z, q.w)
-        )
+        usable = _cdr.usable_pose((p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+        yaw = _cdr.yaw_of(q.x, q.y, q.z, q.w)
+        return _cdr.Pose2D(_stamp_ns(m.header), m.header.frame_id, m.child_frame_id, p.x, p.y, yaw, usable)
 
     def tf(self, raw: bytes, msgtype: str) -> list[_cdr.TfEdge]:
         """Every transform of a TF message (tf2 or ROS 1 tf), reduced to the plane."""
@@ -112,7 +112,8 @@ class Decoders:
         for t in self._bag.deserialize(raw, msgtype).transforms:
             tr, q = t.transform.translation, t.transform.rotation
             yaw = _cdr.yaw_of(q.x, q.y, q.z, q.w)
-            out.append(_cdr.TfEdge(_stamp_ns(t.header), t.header.frame_id, t.child_frame_id, tr.x, tr.y, yaw))
+            ok = _cdr.usable_pose((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+            out.append(_cdr.TfEdge(_stamp_ns(t.header), t.header.frame_id, t.child_frame_id, tr.x, tr.y, yaw, ok))
         return out
 
     def string(self, raw: bytes) -> str:

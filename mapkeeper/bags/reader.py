@@ -27,7 +27,7 @@ from typing import Any
 
 from mapkeeper.errors import BagError
 
-__all__ = ["BagReader", "TopicInfo", "reason", "require_rosbags"]
+__all__ = ["BagReader", "TopicInfo", "one_line", "reason", "require_rosbags"]
 
 MAX_REASON = 240  # characters of a rosbags message shown in a one-line error
 _ROSBAG2_WRITES = {"timestamp": "an integer (bag time, ns)", "data": "a blob (the serialized message)"}
@@ -215,6 +215,17 @@ class BagReader:
             return self._reader.deserialize(raw, msgtype)
         except Exception as exc:
             raise BagError(f"cannot decode a {msgtype} message: {reason(exc)}", path=self.path) from None
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control or other unprintable character escaped (``\\n``, ``\\x1b``).
+
+    Topic names, types and frame ids come from the bag; one with a newline or a terminal escape
+    must not split an error into several lines or recolour the terminal.
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def reason(exc: BaseException) -> str:

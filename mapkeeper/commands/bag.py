@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,7 +16,24 @@ if TYPE_CHECKING:
 __all__ = ["register"]
 
 
+@contextmanager
+def _one_line_errors() -> Iterator[None]:
+    """Bag errors quote names from the bag: escape their control characters so each stays one line."""
+    from mapkeeper.bags.reader import one_line
+    from mapkeeper.errors import BagError
+
+    try:
+        yield
+    except BagError as exc:
+        raise BagError(one_line(exc.message), path=exc.path) from None
+
+
 def _check(args: argparse.Namespace) -> int:
+    with _one_line_errors():
+        return _run_check(args)
+
+
+def _run_check(args: argparse.Namespace) -> int:
     from functools import partial
 
     from mapkeeper import printer
@@ -40,6 +59,7 @@ def _check(args: argparse.Namespace) -> int:
 
 def _print_report(r: BagReport) -> None:
     from mapkeeper import printer
+    from mapkeeper.bags.reader import one_line
 
     comp = f", {r.compression}" if r.compression else ""
     printer.line(
@@ -49,17 +69,24 @@ def _print_report(r: BagReport) -> None:
     printer.table(
         "topics",
         ["topic", "type", "count", "rate Hz"],
-        [(t.topic, t.msgtype + ("" if t.known_type else " (unknown type)"), t.count, _hz(t.rate_hz)) for t in r.topics],
+        [(one_line(t.topic), _type_cell(t.msgtype, t.known_type), t.count, _hz(t.rate_hz)) for t in r.topics],
     )
     dynamic = [x for x in r.tf_links if not x.static]
     if dynamic:
-        rows = [(f"{x.parent} -> {x.child}", x.count, _hz(x.rate_hz), x.max_gap_s) for x in dynamic]
+        rows = [(one_line(f"{x.parent} -> {x.child}"), x.count, _hz(x.rate_hz), x.max_gap_s) for x in dynamic]
         printer.table("TF links (/tf)", ["link", "count", "rate Hz", "max gap s"], rows)
     if r.tf_links:
-        printer.line(f"TF chain: {' -> '.join(r.tf_chain)}; {len(r.tf_links) - len(dynamic)} static link(s)")
+        chain = one_line(" -> ".join(r.tf_chain))
+        printer.line(f"TF chain: {chain}; {len(r.tf_links) - len(dynamic)} static link(s)")
     for c in r.checks:
-        printer.line(f"{c.status.upper():4}  {c.name}: {c.detail}")
+        printer.line(f"{c.status.upper():4}  {c.name}: {one_line(c.detail)}")
     printer.line("bag check: " + ("ok" if r.ok else "FAILED"))
+
+
+def _type_cell(msgtype: str, known: bool) -> str:
+    from mapkeeper.bags.reader import one_line
+
+    return one_line(msgtype) + ("" if known else " (unknown type)")
 
 
 def _hz(rate: float | None) -> str:
@@ -67,6 +94,11 @@ def _hz(rate: float | None) -> str:
 
 
 def _map(args: argparse.Namespace) -> int:
+    with _one_line_errors():
+        return _run_map(args)
+
+
+def _run_map(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.bags.export import export_map, parse_at
     from mapkeeper.bags.reader import require_rosbags

@@ -231,3 +231,46 @@ def test_generated_drives_still_read(tmp_path: Path) -> None:
     # the guards above cost nothing on a good bag
     bag = write_drive(tmp_path / "ok", Drive(duration_s=2.0, frames=("map", "odom", "base_footprint")))
     assert run_cli("bag", "check", bag).code == 0
+
+
+# --- values tf2 would ignore, and values no motion can be computed with ----------------------------------
+
+
+def _patch_message(bag: Path, topic: str, edit: Any) -> None:
+    with sqlite3.connect(next(bag.glob("*.db3"))) as con:
+        rid, raw = con.execute(
+            "SELECT messages.id, data FROM messages JOIN topics ON topic_id=topics.id WHERE name=? LIMIT 1", (topic,)
+        ).fetchone()
+        con.execute("UPDATE messages SET data=? WHERE id=?", (edit(bytearray(raw)), rid))
+
+
+def _nan_tail(raw: bytearray) -> bytes:
+    raw[-4:] = b"\xff\xff\xff\xff"  # the high half of the last double (rotation w): NaN
+    return bytes(raw)
+
+
+@pytest.mark.parametrize("topic", ["/tf_static", "/tf", "/odom"])
+def test_nan_poses_are_left_out_as_tf2_does(make_bag: MakeBag, tmp_path: Path, topic: str) -> None:
+    from mapkeeper.bags.checks import check_bag
+    from mapkeeper.bags.settings import CheckSettings
+
+    bag = tmp_path / "bag"
+    shutil.copytree(make_bag("plain-short", duration_s=2.0), bag)
+    if topic == "/odom":
+        # Odometry ends in the twist covariance: put NaN into the pose's orientation w instead
+        def edit(raw: bytearray) -> bytes:
+            _stamp, _frame, pos = _cdr._header(bytes(raw), 4)
+            pos = _cdr._align(pos, 4)
+            (child_len,) = struct.unpack_from("<I", raw, pos)
+            pose_at = _cdr._align(pos + 4 + child_len, 8)  # position x y z, orientation x y z w
+            struct.pack_into("<d", raw, pose_at + 48, math.nan)
+            return bytes(raw)
+
+        _patch_message(bag, topic, edit)
+    else:
+        _patch_message(bag, topic, _nan_tail)
+    report = check_bag(bag, CheckSettings.stock())  # in-process: a numpy warning would fail the test
+    checks = {c.name: c for c in report.checks}
+    kind = "odometry pose(s)" if topic == "/odom" else "transform(s)"
+    assert checks["unusable messages"].status == "warn"
+    assert checks["unusable messages"].detail.startswith(f"1 {kind} left out")

@@ -234,3 +234,30 @@ def test_phantom_motion_skip_says_what_is_missing(make_bag: MakeBag) -> None:
     assert detail["phantom motion"] == (
         "no LaserScan on /scan, several others (/front/scan, /rear/scan): a spec's lidar.scan_topic names the lidar's"
     )
+
+
+def test_names_from_the_bag_cannot_split_or_colour_the_output(make_bag: MakeBag, tmp_path: Path) -> None:
+    import shutil
+    import sqlite3
+
+    bag = tmp_path / "bag"
+    shutil.copytree(make_bag("plain-short", duration_s=2.0), bag)
+    db = next(bag.glob("*.db3"))
+    hostile = "/odom\n\x1b[31mFAIL"
+    with sqlite3.connect(db) as con:
+        con.execute("UPDATE topics SET name=? WHERE name='/odom'", (hostile,))
+    r = run_cli("bag", "check", db)  # the bare .db3: its own topics table names the topic
+    assert r.code in (0, 1), r.err
+    assert "\x1b" not in r.out
+    assert "/odom\\n\\x1b[31mFAIL" in r.out
+    # an error quoting that name stays one line
+    with sqlite3.connect(db) as con:
+        con.execute(
+            "UPDATE messages SET timestamp='x' WHERE id=(SELECT min(m.id) FROM messages m JOIN topics t "
+            "ON m.topic_id=t.id WHERE t.name=?)",
+            (hostile,),
+        )
+    r = run_cli("bag", "check", db)
+    assert r.code == 2
+    line = _one_line_error(r.err)
+    assert "a /odom\\n\\x1b[31mFAIL message's timestamp is str 'x'" in line
