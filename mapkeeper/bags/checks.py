@@ -77,10 +77,16 @@ class TfChain:
 
 
 class Verdict(NamedTuple):
-    """A check's outcome before it is named."""
+    """A check's outcome before it is named; ``items``: its separate findings when there are several."""
 
     status: Status
     detail: str
+    items: tuple[str, ...] = ()
+
+    @classmethod
+    def of(cls, status: Status, items: list[str]) -> Verdict:
+        """One verdict for several findings: the detail joins them, ``items`` keeps them apart."""
+        return cls(status, "; ".join(items), tuple(items) if len(items) > 1 else ())
 
 
 @dataclass(frozen=True)
@@ -145,7 +151,7 @@ def check_bag(
     for unit in CHECKS:
         verdict = unit.run(ev)
         if verdict is not None:
-            report.checks.append(Check(unit.name, verdict.status, verdict.detail))
+            report.checks.append(Check(unit.name, verdict.status, verdict.detail, list(verdict.items)))
     return report
 
 
@@ -295,9 +301,9 @@ def _frames(ev: Evidence) -> Verdict:
         if frames_in_tf and name not in frames_in_tf:
             problems.append(f"{who} frame {name!r} is not in TF")
     if problems:
-        return Verdict("fail", "; ".join(problems + notes))
+        return Verdict.of("fail", problems + notes)
     if notes:
-        return Verdict("warn", "; ".join(notes))
+        return Verdict.of("warn", notes)
     if not frames_in_tf and not rec.odom_frames:
         return Verdict("skip", "no TF and no odometry recorded")
     return Verdict("ok", f"scan, odometry and TF frames match {s.odom_frame}/{s.base_frame}")

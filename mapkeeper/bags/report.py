@@ -19,6 +19,7 @@ class Check:
     name: str
     status: Status
     detail: str
+    items: list[str] = field(default_factory=list)  # the separate findings when there are several
 
 
 @dataclass(frozen=True)

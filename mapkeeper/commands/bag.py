@@ -79,7 +79,8 @@ def _print_report(r: BagReport) -> None:
         chain = one_line(" -> ".join(r.tf_chain))
         printer.line(f"TF chain: {chain}; {len(r.tf_links) - len(dynamic)} static link(s)")
     for c in r.checks:
-        printer.line(f"{c.status.upper():4}  {c.name}: {one_line(c.detail)}")
+        for finding in c.items or [c.detail]:  # one line per finding
+            printer.line(f"{c.status.upper():4}  {c.name}: {one_line(finding)}")
     printer.line("bag check: " + ("ok" if r.ok else "FAILED"))
 
 

@@ -261,3 +261,19 @@ def test_names_from_the_bag_cannot_split_or_colour_the_output(make_bag: MakeBag,
     assert r.code == 2
     line = _one_line_error(r.err)
     assert "a /odom\\n\\x1b[31mFAIL message's timestamp is str 'x'" in line
+
+
+def test_each_finding_is_its_own_line(make_bag: MakeBag) -> None:
+    bag = make_bag("base-link-robot", duration_s=5.0)
+    r = run_cli("bag", "check", bag)
+    assert r.code == 1
+    frames = [line for line in r.out.splitlines() if line.startswith("FAIL  frames: ")]
+    assert frames == [
+        "FAIL  frames: /scan frame 'laser' is not linked to 'base_footprint'",
+        "FAIL  frames: odometry frames odom -> base_link (250 messages), stock odom -> base_footprint",
+        "FAIL  frames: stock frame 'base_footprint' is not in TF",
+    ]
+    doc = json.loads(run_cli("bag", "check", bag, "--json").out)
+    check = next(c for c in doc["checks"] if c["name"] == "frames")
+    assert check["items"] == [line.removeprefix("FAIL  frames: ") for line in frames]
+    assert check["detail"] == "; ".join(check["items"])
