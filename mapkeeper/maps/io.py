@@ -16,8 +16,10 @@ full precision (map_saver's yaml-cpp emitter keeps 3 significant digits).
 
 from __future__ import annotations
 
+import functools
 import math
 import re
+import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
@@ -175,6 +177,7 @@ _Value = str | list["str | _Compound | None"] | _Compound | None
 _NULL_TAG = "tag:mapkeeper,2024:null"
 
 
+@functools.cache
 def _yaml_loader() -> type:
     """PyYAML's base loader (libyaml's when present) that marks yaml-cpp's nulls.
 
@@ -233,7 +236,8 @@ def _top_level(text: str, path: Path) -> tuple[dict[str, _Value], dict[str, list
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
-        raise MapFileError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path, line=line) from None
+        problem = getattr(exc, "problem", None) or " ".join(str(exc).split())  # one line, whatever the error
+        raise MapFileError(f"not valid YAML: {problem}", path=path, line=line) from None
     if not isinstance(root, yaml.MappingNode):
         raise MapFileError("a map YAML must be a mapping with image, resolution, origin, ...", path=path)
     doc: dict[str, _Value] = {}
@@ -336,7 +340,8 @@ def read_map_yaml(yaml_path: Path | str) -> MapYaml:
     map_server needs a value. Beyond Nav2, a non-finite or non-positive resolution, non-finite
     origin, thresholds outside 0..1 or ``free_thresh`` above ``occupied_thresh`` are rejected:
     map_server would load such a map and publish nonsense; and an image name with a NUL
-    character is refused (no file can have that name; map_server would open the name cut there).
+    character (no file can have that name; map_server would open the name cut there) or another
+    control character (it would inject lines into every report naming the file) is refused.
     """
     if str(yaml_path) == "":
         raise MapFileError("map YAML file name is empty")
@@ -348,6 +353,10 @@ def read_map_yaml(yaml_path: Path | str) -> MapYaml:
         raise _err(path, "image", "the image tag is empty")
     if "\0" in image_text:
         raise _err(path, "image", f"{_show(image_text)} contains a NUL character: no file has that name")
+    control = next((c for c in image_text if unicodedata.category(c) == "Cc"), None)
+    if control is not None:
+        # a file may have such a name, but it would break every one-line report that names it
+        raise _err(path, "image", f"{_show(image_text)} contains the control character U+{ord(control):04X}")
     image = Path(image_text) if image_text.startswith("/") else path.parent / image_text
 
     resolution = _as_double(doc, "resolution", path)

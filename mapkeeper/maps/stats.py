@@ -107,6 +107,12 @@ def human(v: float, decimals: int = 2) -> str:
     return "0" if s == "-0" else s
 
 
+def _printable(text: str, limit: int = 60) -> str:
+    """A YAML key as it can be shown on one line: as it is when printable, else quoted, cut when long."""
+    shown = text if text.isprintable() else repr(text)
+    return shown if len(shown) <= limit else shown[:limit] + "..."
+
+
 def _metres(v: float) -> str:
     s = f"{v:.2f}".rstrip("0")
     return s + "0" if s.endswith(".") else s
@@ -168,11 +174,11 @@ def map_warnings(m: OccupancyMap) -> list[str]:
             "in costmaps, and keepout masks must use yaw 0"
         )
     if m.unknown_keys:
-        out.append("unknown YAML keys (map_server ignores them): " + ", ".join(m.unknown_keys))
+        out.append("unknown YAML keys (map_server ignores them): " + ", ".join(_printable(k) for k in m.unknown_keys))
     for key, lines in m.repeated_keys:
-        where = ", ".join(str(n) for n in lines)
+        where = ", ".join(str(n) for n in lines[:5]) + (", ..." if len(lines) > 5 else "")
         out.append(
-            f"key {key!r} appears {len(lines)} times (lines {where}): map_server's yaml-cpp uses the first "
-            f"(line {lines[0]}), and so does mapkeeper; delete the others"
+            f"key {_printable(repr(key))} appears {len(lines)} times (lines {where}): map_server's yaml-cpp "
+            f"uses the first (line {lines[0]}), and so does mapkeeper; delete the others"
         )
     return out

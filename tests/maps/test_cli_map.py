@@ -146,3 +146,13 @@ def test_save_map_prints_nothing_and_returns_its_warnings(tmp_path: Path, capsys
     saved = save_map(m, tmp_path / "t")
     assert capsys.readouterr() == ("", "")
     assert len(saved.warnings) == 1 and saved.warnings[0].startswith(f"{tmp_path / 't'}: 57947 cells")
+
+
+def test_areas_and_lengths_are_rounded_for_people() -> None:
+    """13.8: `keepout make` printed `m2 35300.46000000001` (the raw float of 14120184 cells at 0.05 m)."""
+    from mapkeeper.maps.stats import human
+
+    area = 14120184 * 0.05 * 0.05
+    assert repr(area) != "35300.46"  # the float itself carries the noise
+    assert human(area) == "35300.46"
+    assert (human(19.36), human(20.0), human(-0.0001), human(-1.3579, 3)) == ("19.36", "20", "0", "-1.358")
