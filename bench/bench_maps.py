@@ -10,7 +10,10 @@ Every figure is measured in this run, against a baseline measured in the same ru
    snippet run as a script with the same python (target >= 10x);
 3. map load: load_map vs a bare Pillow + numpy decode of the same image (target <= 1.5x);
 4. peak memory of keepout make (fill + mask write) above the loaded map, in bytes per cell
-   (tracemalloc; numpy and scipy's label output are traced) (target <= 6).
+   (tracemalloc; numpy and scipy's label output are traced) (target <= 6);
+5. a mask applied as Nav2's KeepoutFilter does (maskfilter.apply_mask, what `keepout check` and
+   `map show --keepout` run): the map's own lattice vs a plain copy of the mask array
+   (target <= 3x), and a mask at twice the resolution vs a numpy 2x upsample of it (target <= 3x).
 
 The building: SIZE x SIZE cells at 0.05 m, map_saver grey levels, a grid of 10 m rooms with 2-cell
 walls and doors, furniture legs, unknown space round the building. Not a test: no assertion, it
@@ -29,6 +32,7 @@ import tracemalloc
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -191,6 +195,26 @@ def fill_vs_seed(free: np.ndarray, s: tuple[int, int]) -> None:
     )
 
 
+def mask_vs_baselines(m: Any) -> None:
+    """apply_mask on the map's lattice and at half the map's resolution, each against plain numpy."""
+    from mapkeeper.maps import OccupancyMap
+    from mapkeeper.maps.maskfilter import apply_mask
+
+    same = OccupancyMap(data=np.where(m.data == 0, 0, 100).astype(np.int8), resolution=m.resolution, origin=m.origin)
+    t_same = best_of(5, lambda: apply_mask(same, m))
+    t_copy = best_of(5, lambda: np.array(same.data))
+    coarse_data = np.ascontiguousarray(same.data[::2, ::2])
+    coarse = OccupancyMap(data=coarse_data, resolution=2 * m.resolution, origin=m.origin)
+    t_coarse = best_of(5, lambda: apply_mask(coarse, m))
+    t_up = best_of(5, lambda: np.repeat(np.repeat(coarse_data, 2, axis=0), 2, axis=1))
+    print(
+        f"mask: apply_mask same lattice {t_same * 1e3:.1f} ms vs copy {t_copy * 1e3:.1f} ms "
+        f"({t_same / t_copy:.1f}x, target <= 3: {verdict(t_same / t_copy <= 3)}); 2x coarser "
+        f"{t_coarse * 1e3:.1f} ms vs np.repeat upsample {t_up * 1e3:.1f} ms "
+        f"({t_coarse / t_up:.1f}x, target <= 3: {verdict(t_coarse / t_up <= 3)})"
+    )
+
+
 def verdict(ok: bool) -> str:
     return "ok" if ok else "MISSED"
 
@@ -202,11 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--only",
         action="append",
-        choices=("load", "fill", "memory", "command"),
+        choices=("load", "fill", "memory", "mask", "command"),
         help="run only these parts (repeatable; default all)",
     )
     args = ap.parse_args(argv)
-    parts = set(args.only or ("load", "fill", "memory", "command"))
+    parts = set(args.only or ("load", "fill", "memory", "mask", "command"))
 
     from PIL import Image
 
@@ -276,6 +300,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         if rss is not None:
             print(f"memory cross-check: resident set high-water mark {rss / cells:.2f} bytes/cell above the loaded map")
+
+    # 5. a mask applied as KeepoutFilter does
+    if "mask" in parts:
+        mask_vs_baselines(m)
 
     # 2. whole command vs the seed's whole snippet as a script
     if "command" in parts:

@@ -93,16 +93,28 @@ def _axis(map_axis: tuple[int, float, float], mask_axis: tuple[int, float, float
     return _Axis(sampled, inside, per_mask_cell, overlap)
 
 
-def _index(v: np.ndarray) -> slice | np.ndarray:
-    """``v`` as a slice when it is consecutive (the common same-lattice case: no fancy indexing)."""
-    if v.size and int(v[-1]) - int(v[0]) == v.size - 1 and bool(np.all(np.diff(v) == 1)):
-        return slice(int(v[0]), int(v[-1]) + 1)
-    return v
+def _gather(data: np.ndarray, idx: np.ndarray, axis: int) -> np.ndarray:
+    """``np.take(data, idx, axis)`` for a non-decreasing ``idx``, fast in the usual cases.
+
+    Consecutive indices (the map's own lattice) are a slice; indices that step by 0 or 1 (a mask
+    coarser than the map) are one ``np.repeat`` of a slice; anything else is ``np.take``.
+    """
+    first, last = int(idx[0]), int(idx[-1])
+    part = data[first : last + 1] if axis == 0 else data[:, first : last + 1]
+    if last - first == idx.size - 1:
+        return part
+    steps = np.diff(idx)
+    if bool(np.all(steps <= 1)):
+        return np.repeat(part, np.bincount(idx - first, minlength=last - first + 1), axis=axis)
+    return np.take(data, idx, axis=axis)
 
 
 @dataclass(frozen=True, eq=False)
 class AppliedMask:
-    """The mask value KeepoutFilter applies to each map cell (grid order, row 0 = bottom)."""
+    """The mask value KeepoutFilter applies to each map cell (grid order, row 0 = bottom).
+
+    ``values`` is read-only: for a mask on the map's own lattice it may be the mask's array itself.
+    """
 
     values: np.ndarray  # int8 (map height, width): mask value -1..100, or OUTSIDE
     cols: _Axis
@@ -121,14 +133,15 @@ def apply_mask(mask: OccupancyMap, m: OccupancyMap) -> AppliedMask:
     """Sample ``mask`` at every cell centre of ``m`` exactly as KeepoutFilter does (see the module)."""
     cols = _axis((m.width, m.origin[0], m.resolution), (mask.width, mask.origin[0], mask.resolution))
     rows = _axis((m.height, m.origin[1], m.resolution), (mask.height, mask.origin[1], mask.resolution))
-    values = np.full(m.data.shape, OUTSIDE, dtype=np.int8)
     rc = np.flatnonzero(rows.sampled >= 0)  # a consecutive run: the window and the image are intervals
     cc = np.flatnonzero(cols.sampled >= 0)
-    if rc.size and cc.size:
-        src_r, src_c = _index(rows.sampled[rc]), _index(cols.sampled[cc])
-        part = mask.data[src_r] if isinstance(src_r, slice) else mask.data[src_r, :]
-        part = part[:, src_c]
-        values[rc[0] : rc[-1] + 1, cc[0] : cc[-1] + 1] = part
+    if rc.size == m.height and cc.size == m.width:  # the mask covers the whole map: no fill needed
+        values = np.ascontiguousarray(_gather(_gather(mask.data, rows.sampled, 0), cols.sampled, 1))
+    else:
+        values = np.full(m.data.shape, OUTSIDE, dtype=np.int8)
+        if rc.size and cc.size:
+            part = _gather(_gather(mask.data, rows.sampled[rc], 0), cols.sampled[cc], 1)
+            values[rc[0] : rc[-1] + 1, cc[0] : cc[-1] + 1] = part
     return AppliedMask(values, cols, rows)
 
 
