@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 from mapkeeper.errors import CheckFailed, UsageError
 
 if TYPE_CHECKING:
@@ -144,7 +144,7 @@ def _make(args: argparse.Namespace) -> int:
         "room (an open door or a gap in the walls?); close it in the image or the mask allows it"
     )
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "allowed_cells": result.allowed_cells,
                 "area_m2": result.area_m2,
@@ -196,9 +196,7 @@ def _check(args: argparse.Namespace) -> int:
         notes.append(f"navigation looks for {expected.name} next to {args.map.name}, not {args.mask.name}")
     problems = report.problems
     if args.json:
-        printer.emit_json(
-            {"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary, "nav2": report.doc}
-        )
+        emit_json({"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary, "nav2": report.doc})
     else:
         printer.line(
             f"mask {mask.width}x{mask.height} res {mask.resolution:g} origin {human(mask.origin[0], 3)} "
@@ -245,7 +243,7 @@ def _fit(args: argparse.Namespace) -> int:
     yaml_path, pgm_path = write_mask(result.allowed, m, out, options=opts, comment=comment, make_parents=True)
     allowed = int(result.allowed.sum())
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept_allowed": result.kept_allowed,
                 "beyond_keepout": result.beyond_keepout,

@@ -170,7 +170,18 @@ def test_render_json_lists_the_files(tmp_path: Path) -> None:
     assert r.code == 0, r.err
     doc = json.loads(r.out)
     assert sorted(doc["files"]) == RENDERED
-    assert any("only changes the Ceres solver" in w for w in doc["warnings"])
+    assert doc["warnings"] == []
+
+
+def test_the_bundled_spec_is_clean_on_every_spec_command(tmp_path: Path, seed_loaded: LoadedSpec) -> None:
+    """A newcomer's first commands on specs/rosorin.yaml print their result and not a single warning."""
+    out = tmp_path / "out"
+    for args in (("validate", "specs/rosorin.yaml"), ("render", "specs/rosorin.yaml", "--out", out)):
+        r = run_cli(*args)
+        assert (r.code, r.err) == (0, ""), args
+    r = run_cli("diff", "specs/rosorin.yaml", out)
+    assert (r.code, r.err) == (0, "")
+    assert r.out.strip().endswith(f"up to date with specs/rosorin.yaml (spec {seed_loaded.short_hash})")
 
 
 def test_diff_reports_hand_edits_missing_and_stale_files(
@@ -224,6 +235,27 @@ def test_diff_of_a_missing_folder_is_a_usage_error(tmp_path: Path) -> None:
     r = run_cli("diff", "specs/rosorin.yaml", tmp_path / "nope")
     assert r.code == 2
     assert "not a directory" in r.err
+
+
+def test_diff_reports_a_folder_or_a_fifo_where_a_file_belongs(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert run_cli("render", "specs/rosorin.yaml", "--out", out).code == 0
+    (out / "config" / "slam.yaml").unlink()
+    (out / "config" / "slam.yaml").mkdir()
+    (out / "config" / "keepout.yaml").unlink()
+    os.mkfifo(out / "config" / "keepout.yaml")  # reading it would wait for a writer for ever
+    r = run_cli("diff", "specs/rosorin.yaml", out, timeout=30)
+    assert r.code == 1, r.err
+    assert f"{out}/config/slam.yaml: is a directory; render writes a file here" in r.out
+    assert f"{out}/config/keepout.yaml: is not a regular file; render writes a file here" in r.out
+    assert "Traceback" not in r.err
+
+
+def test_schema_out_a_folder_is_a_usage_error(tmp_path: Path) -> None:
+    for args in (("schema", "--out", tmp_path), ("schema", "--check", "--out", tmp_path)):
+        r = run_cli(*args)
+        assert r.code == 2, r.err
+        assert f"{tmp_path}: is a directory" in r.err and "Traceback" not in r.err
 
 
 @pytest.mark.parametrize("command", ["validate", "render", "diff", "import", "schema"])
