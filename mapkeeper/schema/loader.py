@@ -146,7 +146,7 @@ def read_text_file(path: Path, what: str = "spec") -> str:
         raise SpecError(f"not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})", path=path) from None
 
 
-def compose_node(text: str, path: Path) -> yaml.Node | None:
+def compose_node(text: str, path: Path, *, ros_params: bool = False) -> yaml.Node | None:
     """The YAML node tree of ``text`` (None for an empty document), checked; SpecError with file:line:field.
 
     The one composition step of every YAML file mapkeeper reads (specs here, a robot's slam.yaml in
@@ -154,6 +154,10 @@ def compose_node(text: str, path: Path) -> yaml.Node | None:
     with aliases expanded (counted without expanding them: an alias bomb is refused in milliseconds),
     :data:`MAX_DEPTH` levels, no recursive alias, only text keys, only the plain YAML types (no merge
     keys, timestamps or custom tags), integers within 64 bits, explicitly typed scalars that parse.
+
+    With ``ros_params`` (a ROS 2 parameter file, :mod:`.rosparams`) only the limits apply and every
+    alias is refused as rcl refuses it (rcl_yaml_param_parser/src/parse.c:879, ``YAML_ALIAS_EVENT``:
+    "Will not support aliasing"); how scalars and keys read is then rcl's business, not the spec's.
     """
     try:
         node: yaml.Node | None = yaml.compose(text, Loader=_COMPOSER)
@@ -165,15 +169,16 @@ def compose_node(text: str, path: Path) -> yaml.Node | None:
     except RecursionError:
         raise SpecError(f"not valid YAML: nested deeper than {MAX_DEPTH} levels", path=path) from None
     if node is not None:
-        _Checker(path).visit(node, (), 0)
+        _Checker(path, ros_params=ros_params).visit(node, (), 0)
     return node
 
 
 class _Checker:
     """One pass over a composed node graph; every node is checked once however many aliases name it."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, ros_params: bool = False) -> None:
         self.path = path
+        self.ros_params = ros_params
         self.sizes: dict[int, int] = {}
         self.visiting: set[int] = set()
 
@@ -186,6 +191,11 @@ class _Checker:
         """The size of ``node`` with its aliases expanded."""
         key = id(node)
         if key in self.sizes:
+            if self.ros_params:
+                where = node.start_mark.line + 1
+                raise self.fail(
+                    node, loc, f"Will not support aliasing (the anchor at line {where} is used again by an alias)"
+                )
             return self.sizes[key]
         if key in self.visiting:
             raise self.fail(node, loc, "an alias names a node that contains it (a recursive YAML structure)")
@@ -217,11 +227,15 @@ class _Checker:
             )
 
     def tag(self, node: yaml.Node, loc: Loc, allowed: str) -> None:
+        if self.ros_params:
+            return
         if node.tag != allowed:
             hint = _TAG_HINTS.get(node.tag, "only text, numbers, true/false, null, lists and mappings are read")
             raise self.fail(node, loc, f"YAML tag {node.tag} is not allowed: {hint}")
 
     def key(self, node: yaml.Node, loc: Loc) -> str:
+        if self.ros_params:
+            return str(node.value) if isinstance(node, yaml.ScalarNode) else "?"
         if not isinstance(node, yaml.ScalarNode):
             raise self.fail(node, loc, "a mapping key must be text, not a list or a mapping")
         if node.tag == f"{_TAG}str":
@@ -232,6 +246,8 @@ class _Checker:
         raise self.fail(node, loc, f"the key {node.value!r} is read as {kind}, not text: keys are text (quote it)")
 
     def scalar(self, node: yaml.Node, loc: Loc) -> None:
+        if self.ros_params:
+            return
         if node.tag not in _SCALAR_TAGS:
             self.tag(node, loc, f"{_TAG}str")
         if node.tag == f"{_TAG}str":
