@@ -36,14 +36,10 @@ GENERATED_MARK = "DO NOT EDIT: generated"
 
 LONG_MODULES: dict[str, str] = {
     # module -> owner. Remove the entry with the fix. (bags/checks.py was split for issue 12.6.)
-    "mapkeeper/maps/io.py": "maps engineer (grew with the hostile-input checks: split the YAML and image readers)",
     "mapkeeper/schema/rosparams.py": "import engineer (rcl's parameter-file reader, new: split)",
 }
 LONG_FUNCTIONS: dict[str, str] = {
     # "module:function" -> owner. Remove the entry with the fix.
-    "mapkeeper/maps/io.py:read_map_yaml": "maps engineer",
-    "mapkeeper/maps/maskfilter.py:check_applied": "maps engineer (new: keepout masks as Nav2 applies them)",
-    "mapkeeper/maps/preview.py:render_map": "maps engineer",
 }
 IMPORT_CIRCLES: dict[frozenset[str], str] = {
     # the modules of one circle -> owner. Remove the entry with the fix. (schema.models <-> schema.slam: 12.1)

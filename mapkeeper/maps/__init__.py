@@ -14,7 +14,8 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from mapkeeper.maps.io import MapMode, OccupancyMap, load_map, read_map_yaml, save_map
+    from mapkeeper.maps.io import OccupancyMap, load_map, save_map
+    from mapkeeper.maps.mapyaml import MapMode, read_map_yaml
     from mapkeeper.maps.stats import MapStats, format_summary, map_stats, map_warnings
 
 __all__ = [
@@ -30,10 +31,10 @@ __all__ = [
 ]
 
 _WHERE = {
-    "MapMode": "mapkeeper.maps.io",
+    "MapMode": "mapkeeper.maps.mapyaml",
     "OccupancyMap": "mapkeeper.maps.io",
     "load_map": "mapkeeper.maps.io",
-    "read_map_yaml": "mapkeeper.maps.io",
+    "read_map_yaml": "mapkeeper.maps.mapyaml",
     "save_map": "mapkeeper.maps.io",
     "MapStats": "mapkeeper.maps.stats",
     "format_summary": "mapkeeper.maps.stats",

@@ -241,25 +241,18 @@ def _missing_sides(applied: AppliedMask) -> str:
     return ", ".join(parts)
 
 
-def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
-    """Check ``mask`` on map ``m`` as KeepoutFilter applies it.
+_WINDOW_WHY = (
+    " (their centres are inside the mask, but the filter's loop starts at the map cell holding the "
+    "centre of the mask's first cell: keepout_filter.cpp:249-252)"
+)
+_UNKNOWN_WHY = (
+    " (the filter skips NO_INFORMATION: keepout_filter.cpp:315; a warning, not a problem: hand-drawn "
+    "masks have such cells on the anti-aliased edges of their zones)"
+)
 
-    Problems (a check failure): free map cells the mask does not reach (outside it, or skipped by
-    the filter's window), and a mask turned differently from the map (Nav2 ignores both yaws, so
-    the mask does not lie where its YAML says). Warnings: free map cells under unknown mask cells,
-    a lattice other than the map's (recommended, not required), keepout mask cells no map cell
-    samples, unknown map cells an allowed mask cell turns free, a yaw both share.
-    """
-    out = MaskCheck()
-    applied = apply_mask(mask, m)
-    values = applied.values
-    free = np.asarray(m.data == 0)
-    coverage, hist = _coverage(applied)
-    unused = _unsampled(applied)
-    unsampled = int(np.count_nonzero(unused)) if unused is not None else 0
-    unsampled_keepout = int(np.count_nonzero(unused & (mask.data == KEEPOUT))) if unused is not None else 0
-    out.facts.append(f"as Nav2 applies it: {coverage}")
 
+def _orientation(out: MaskCheck, mask: OccupancyMap, m: OccupancyMap, coverage: str) -> None:
+    """Yaw (a problem when mask and map differ) and lattice (a recommendation) into ``out``."""
     if mask.origin[2] != m.origin[2]:
         out.problems.append(
             f"mask origin yaw {mask.origin[2]:g} differs from the map's {m.origin[2]:g}: Nav2 reads neither yaw "
@@ -273,54 +266,65 @@ def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
             "a mask on the map's own lattice is recommended (keepout make / fit write one)"
         )
 
-    keep_free = int(np.count_nonzero(free & (values == KEEPOUT)))
-    cost_free = int(np.count_nonzero(free & (values > 0) & (values < KEEPOUT)))
-    allowed_free = int(np.count_nonzero(free & (values == 0)))
-    outside_img = free & (values == OUTSIDE) & ~(applied.rows.inside[:, None] & applied.cols.inside[None, :])
-    skipped = free & (values == OUTSIDE) & ~outside_img
-    under_unknown = free & (values == -1)
-    n_free = int(np.count_nonzero(free))
-    groups = [
-        ("outside", "outside the mask", outside_img, ""),
-        (
-            "skipped_by_window",
-            "skipped by KeepoutFilter's window",
-            skipped,
-            " (their centres are inside the mask, but the filter's loop starts at the map cell holding the "
-            "centre of the mask's first cell: keepout_filter.cpp:249-252)",
-        ),
-        (
-            "under_unknown",
-            "under unknown mask cells",
-            under_unknown,
-            " (the filter skips NO_INFORMATION: keepout_filter.cpp:315; a warning, not a problem: hand-drawn "
-            "masks have such cells on the anti-aliased edges of their zones)",
-        ),
-    ]
+
+def _free_cells(out: MaskCheck, applied: AppliedMask, m: OccupancyMap) -> dict[str, Any]:
+    """What the mask does to the map's free cells: counts (a fact), the unconstrained ones (problems)."""
+    values = applied.values
+    free = np.asarray(m.data == 0)
+    outside = free & (values == OUTSIDE)
+    outside_img = outside & ~(applied.rows.inside[:, None] & applied.cols.inside[None, :])
+    sides = _missing_sides(applied)
+    groups = (
+        ("outside", "outside the mask", outside_img, "", f"; the mask misses {sides} of the map" if sides else ""),
+        ("skipped_by_window", "skipped by KeepoutFilter's window", outside & ~outside_img, _WINDOW_WHY, ""),
+        ("under_unknown", "under unknown mask cells", free & (values == -1), _UNKNOWN_WHY, ""),
+    )
     loose: dict[str, Any] = {}
-    for key, name, cells, why in groups:
+    for key, name, cells, why, extra in groups:
         count = int(np.count_nonzero(cells))
         box = _box(cells, m)
         loose[key] = {"cells": count, "extent": box}
         if count:
-            extra = ""
-            if cells is outside_img:
-                sides = _missing_sides(applied)
-                extra = f"; the mask misses {sides} of the map" if sides else ""
             bucket = out.warnings if key == "under_unknown" else out.problems
             bucket.append(f"{count} free map cells are {name}{_where(box)}: Nav2 leaves them unconstrained{why}{extra}")
-    unconstrained = sum(int(v["cells"]) for v in loose.values())
+    counts = {
+        "total": int(np.count_nonzero(free)),
+        "keepout": int(np.count_nonzero(free & (values == KEEPOUT))),
+        "cost": int(np.count_nonzero(free & (values > 0) & (values < KEEPOUT))),
+        "allowed": int(np.count_nonzero(free & (values == 0))),
+        "unconstrained": sum(int(v["cells"]) for v in loose.values()),
+    }
     out.facts.append(
-        f"free map cells {n_free}: keepout {keep_free}, cost {cost_free}, allowed {allowed_free}, "
-        f"unconstrained {unconstrained}"
+        f"free map cells {counts['total']}: keepout {counts['keepout']}, cost {counts['cost']}, "
+        f"allowed {counts['allowed']}, unconstrained {counts['unconstrained']}"
     )
+    return {"free_map_cells": counts, "unconstrained": loose}
 
+
+def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
+    """Check ``mask`` on map ``m`` as KeepoutFilter applies it.
+
+    Problems (a check failure): free map cells the mask does not reach (outside it, or skipped by
+    the filter's window), and a mask turned differently from the map (Nav2 ignores both yaws, so
+    the mask does not lie where its YAML says). Warnings: free map cells under unknown mask cells,
+    a lattice other than the map's (recommended, not required), keepout mask cells no map cell
+    samples, unknown map cells an allowed mask cell turns free, a yaw both share.
+    """
+    out = MaskCheck()
+    applied = apply_mask(mask, m)
+    coverage, hist = _coverage(applied)
+    out.facts.append(f"as Nav2 applies it: {coverage}")
+    _orientation(out, mask, m, coverage)
+    free_doc = _free_cells(out, applied, m)
+    unused = _unsampled(applied)
+    unsampled = int(np.count_nonzero(unused)) if unused is not None else 0
+    unsampled_keepout = int(np.count_nonzero(unused & (mask.data == KEEPOUT))) if unused is not None else 0
     if unsampled_keepout:
         out.warnings.append(
             f"{unsampled_keepout} keepout mask cells over the map are sampled by no map cell "
             "(the mask is finer than the map): Nav2 ignores them"
         )
-    made_free = int(np.count_nonzero((m.data == -1) & (values == 0)))
+    made_free = int(np.count_nonzero((m.data == -1) & (applied.values == 0)))
     if made_free:
         out.warnings.append(
             f"{made_free} unknown map cells lie under allowed mask cells: KeepoutFilter writes them as free "
@@ -330,14 +334,7 @@ def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
         "map_cells_per_mask_cell": hist,
         "unsampled_mask_cells": unsampled,
         "unsampled_keepout_cells": unsampled_keepout,
-        "free_map_cells": {
-            "total": n_free,
-            "keepout": keep_free,
-            "cost": cost_free,
-            "allowed": allowed_free,
-            "unconstrained": unconstrained,
-        },
-        "unconstrained": loose,
+        **free_doc,
         "unknown_made_free": made_free,
         "same_lattice": not lattice_differences(mask, m),
     }

@@ -89,6 +89,34 @@ def _mask_on_map(mask: OccupancyMap, m: OccupancyMap) -> tuple[np.ndarray, np.nd
     return np.ascontiguousarray(lethal), np.ascontiguousarray(loose)
 
 
+def _cells_rgb(m: OccupancyMap, mask: OccupancyMap | None, down: int) -> np.ndarray:
+    """One float RGB pixel per cell (per ``down`` x ``down`` block when reduced), mask tints applied."""
+    cls = _classes(m)
+    keep = loose = np.zeros((0, 0), dtype=bool)
+    if down > 1:
+        occ = _reduce(cls == 1, down)
+        free = _reduce(cls == 0, down) & ~occ
+        grey = np.full(occ.shape, COLORS["unknown"][0], dtype=np.uint8)
+        grey[free] = COLORS["free"][0]
+        grey[occ] = COLORS["occupied"][0]
+        if mask is not None:
+            keep, loose = (_reduce(a, down) for a in _mask_on_map(mask, m))
+            loose &= ~keep
+    else:
+        lut = np.full(256, COLORS["unknown"][0], dtype=np.uint8)
+        levels = np.arange(0, 101)
+        lut[levels] = np.rint(254.0 * (1.0 - levels / 100.0)).astype(np.uint8)  # partial cells: grey ramp
+        grey = lut[m.image_order().astype(np.uint8)]  # -1 wraps to 255 -> unknown grey
+        if mask is not None:
+            keep, loose = _mask_on_map(mask, m)
+    rgb = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
+    if mask is not None:
+        for cells, name, alpha in ((keep, "keepout", KEEPOUT_ALPHA), (loose, "unconstrained", LOOSE_ALPHA)):
+            tint = np.array(COLORS[name], dtype=np.float32)
+            rgb[cells] = rgb[cells] * (1.0 - alpha) + tint * alpha
+    return rgb
+
+
 def render_map(
     m: OccupancyMap,
     *,
@@ -106,30 +134,7 @@ def render_map(
     else:
         up = 1
         down = math.ceil(longest / max_size)
-    cls = _classes(m)
-    d = m.image_order()
-    keep = loose = np.zeros((0, 0), dtype=bool)
-    if down > 1:
-        occ = _reduce(cls == 1, down)
-        free = _reduce(cls == 0, down) & ~occ
-        grey = np.full(occ.shape, COLORS["unknown"][0], dtype=np.uint8)
-        grey[free] = COLORS["free"][0]
-        grey[occ] = COLORS["occupied"][0]
-        if mask is not None:
-            keep, loose = (_reduce(a, down) for a in _mask_on_map(mask, m))
-            loose &= ~keep
-    else:
-        lut = np.full(256, COLORS["unknown"][0], dtype=np.uint8)
-        levels = np.arange(0, 101)
-        lut[levels] = np.rint(254.0 * (1.0 - levels / 100.0)).astype(np.uint8)  # partial cells: grey ramp
-        grey = lut[d.astype(np.uint8)]  # -1 wraps to 255 -> unknown grey
-        if mask is not None:
-            keep, loose = _mask_on_map(mask, m)
-    rgb = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
-    if mask is not None:
-        for cells, name, alpha in ((keep, "keepout", KEEPOUT_ALPHA), (loose, "unconstrained", LOOSE_ALPHA)):
-            tint = np.array(COLORS[name], dtype=np.float32)
-            rgb[cells] = rgb[cells] * (1.0 - alpha) + tint * alpha
+    rgb = _cells_rgb(m, mask, down)
     img8 = np.rint(rgb).astype(np.uint8)
     if up > 1:
         img8 = np.repeat(np.repeat(img8, up, axis=0), up, axis=1)

@@ -79,7 +79,7 @@ def _warm_up() -> None:
     import mapkeeper.maps.maskfilter
     import mapkeeper.maps.preview
     import mapkeeper.maps.stats
-    from mapkeeper.maps.io import _yaml_loader
+    from mapkeeper.maps.mapyaml import _yaml_loader
 
     _yaml_loader()
     del PIL, scipy, yaml, mapkeeper
