@@ -36,6 +36,12 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     check.add_argument("mask", type=Path, metavar="MASK.yaml")
     check.add_argument("map", type=Path, metavar="MAP.yaml")
+    check.add_argument(
+        "--same-lattice",
+        action="store_true",
+        help="also fail when the mask is not on the map's cell lattice (what keepout fit needs; the keepout "
+        "playbook installs only such masks)",
+    )
     add_json(check)
     check.set_defaults(handler=_check)
 
@@ -191,10 +197,13 @@ def _check(args: argparse.Namespace) -> int:
     report = check_applied(mask, m)
     summary = _mask_summary(mask)
     expected = installed_mask_name(args.map)
-    notes = list(report.warnings)
+    strict = report.lattice if args.same_lattice else []
+    notes = [w for w in report.warnings if not any(w.startswith(f"{text}: ") for text in strict)]
     if args.mask.resolve() != expected.resolve():
         notes.append(f"navigation looks for {expected.name} next to {args.map.name}, not {args.mask.name}")
-    problems = report.problems
+    problems = report.problems + [
+        f"{text}: --same-lattice requires the map's own lattice (keepout make / fit write one)" for text in strict
+    ]
     if args.json:
         emit_json({"ok": not problems, "problems": problems, "notes": notes, "mask_cells": summary, "nav2": report.doc})
     else:

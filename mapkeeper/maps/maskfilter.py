@@ -173,6 +173,7 @@ class MaskCheck:
 
     problems: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    lattice: list[str] = field(default_factory=list)  # how the lattice differs, for callers that require it
     facts: list[str] = field(default_factory=list)
     doc: dict[str, Any] = field(default_factory=dict)
 
@@ -260,7 +261,8 @@ def _orientation(out: MaskCheck, mask: OccupancyMap, m: OccupancyMap, coverage: 
         )
     elif m.origin[2] != 0.0:
         out.warnings.append(f"origin yaw {m.origin[2]:g} (mask and map): Nav2 ignores it for both")
-    for text in lattice_differences(mask, m):
+    out.lattice = lattice_differences(mask, m)
+    for text in out.lattice:
         out.warnings.append(
             f"{text}: Nav2 samples the mask at each map cell's centre ({coverage}); "
             "a mask on the map's own lattice is recommended (keepout make / fit write one)"

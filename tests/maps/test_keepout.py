@@ -231,7 +231,14 @@ def test_check_reports_what_nav2_makes_of_each_mask(tmp_path: Path) -> None:
     assert report.facts[0].startswith("as Nav2 applies it: a mask cell covers")
     assert any("resolution 0.1 differs from the map's 0.05" in w for w in report.warnings)
     r = run_cli("keepout", "check", coarse, room)
-    assert "MISMATCH" not in r.out and "warning: resolution 0.1 differs" in r.err
+    assert r.code == 0 and "MISMATCH" not in r.out and "warning: resolution 0.1 differs" in r.err
+    # the keepout playbook installs only masks on the map's lattice (what keepout fit can carry)
+    r = run_cli("keepout", "check", coarse, room, "--same-lattice")
+    assert r.code == 1 and (
+        "PROBLEM: resolution 0.1 differs from the map's 0.05: --same-lattice requires the map's own lattice" in r.out
+    )
+    assert "warning: resolution 0.1 differs" not in r.err
+    assert run_cli("keepout", "check", good, room, "--same-lattice").code == 0
     r = run_cli("keepout", "check", yaw, room)
     assert r.code == 1 and "PROBLEM: mask origin yaw 0.1 differs" in r.out
     r = run_cli("keepout", "check", good, room)

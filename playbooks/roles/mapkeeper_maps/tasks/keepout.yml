@@ -54,6 +54,7 @@
           - "{{ mapkeeper_cli }}"
           - keepout
           - check
+          - --same-lattice  # installed masks stay on the map's lattice, so `keepout fit` can carry them
           - "{{ mapkeeper_maps_keepout_stage }}/{{ mapkeeper_maps_keepout_name }}.yaml"
           - "{{ mapkeeper_maps.directory }}/{{ mapkeeper_maps.live }}.yaml"
       become: true
