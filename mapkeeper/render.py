@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.onrobot import ON_ROBOT, RESOLVED, resolved_spec
 from mapkeeper.schema.slam import ResolvedSlam, resolve_slam
 
 if TYPE_CHECKING:
@@ -38,6 +39,7 @@ __all__ = [
     "GENERATORS",
     "MANIFEST",
     "ON_ROBOT",
+    "RESOLVED",
     "ChangedFile",
     "Drift",
     "Generator",
@@ -52,14 +54,6 @@ __all__ = [
 
 TEMPLATES = Path(__file__).with_name("templates")
 MANIFEST = "MANIFEST.json"
-
-ON_ROBOT = {
-    "venv": "/opt/mapkeeper/venv",
-    "cli": "/opt/mapkeeper/venv/bin/mapkeeper",
-    "spec_dir": "/etc/mapkeeper",
-    "unit_dir": "/etc/systemd/system",
-}
-"""Where things live on the robot (shared with the playbooks; see CONTRACTS.md)."""
 
 _CACHE_FORMAT = 2
 _EXECUTABLE = 0o755
@@ -366,12 +360,16 @@ def manifest(files: Mapping[str, str]) -> str:
 
 
 def render(loaded: LoadedSpec) -> dict[str, str]:
-    """Every file of the robot, plus MANIFEST.json, sorted by path. Pure: no I/O besides reading templates."""
+    """Every file of the robot, plus spec.resolved.json and MANIFEST.json, sorted by path.
+
+    Pure: no I/O besides reading templates.
+    """
     ctx = context(loaded)
     env = environment()
     files: dict[str, str] = {}
     for name in GENERATORS:
         files.update(render_generator(name, ctx, env))
+    files[RESOLVED] = resolved_spec(loaded, ctx, files)  # what the playbooks read (mapkeeper/onrobot.py)
     files[MANIFEST] = manifest(files)
     return dict(sorted(files.items()))
 

@@ -16,7 +16,7 @@ import yaml
 
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
-from mapkeeper.render import MANIFEST, environment, render, render_generator, write_tree
+from mapkeeper.render import MANIFEST, RESOLVED, environment, render, render_generator, write_tree
 from mapkeeper.schema import LoadedSpec
 from tests.helpers import REPO, run_cli
 
@@ -29,6 +29,7 @@ RENDERED = [
     "launch/slam.launch.py",
     "scripts/explore_run.sh",
     "scripts/install_live_map.sh",
+    "spec.resolved.json",
     "systemd/rosorin-base.service",
     "systemd/rosorin-explore.service",
     "systemd/rosorin-mapkeeper.service",
@@ -44,7 +45,7 @@ def test_every_file_but_the_manifest_starts_with_the_header(
     seed_files: dict[str, str], seed_loaded: LoadedSpec
 ) -> None:
     for rel, text in seed_files.items():
-        if rel == MANIFEST:
+        if rel in (MANIFEST, RESOLVED):  # JSON: spec.resolved.json carries the header as its "generated" field
             continue
         lines = text.splitlines()
         first = lines[1] if lines[0].startswith("#!") else lines[0]

@@ -1,10 +1,13 @@
 ---
 argument_specs:
   main:
-    short_description: Load the robot's spec (controller side) into facts.
+    short_description: Render the play's robots on the controller and load each one's resolved spec into facts.
     description:
-      - Reads the spec named by mapkeeper_spec on the controller and sets mapkeeper_robot, mapkeeper_services,
-        mapkeeper_maps and mapkeeper_spec_on_robot, so that no role ever re-derives a value the spec holds.
+      - Renders every robot of the play in one controller process (`mapkeeper render`, only robots whose spec or
+        mapkeeper changed) and reads the spec.resolved.json it writes, the validated spec with every default applied.
+        Sets mapkeeper_resolved, mapkeeper_robot, mapkeeper_services, mapkeeper_maps, mapkeeper_names,
+        mapkeeper_rendered and the on-robot paths (mapkeeper_on_robot, mapkeeper_prefix, mapkeeper_venv,
+        mapkeeper_cli, mapkeeper_spec_on_robot) from it, so that no role re-derives a value the spec or render holds.
     options:
       mapkeeper_spec:
         type: path
@@ -15,21 +18,7 @@ argument_specs:
         description: The controller's mapkeeper checkout (render and wheel source).
       mapkeeper_controller_python:
         type: path
-        description: Python on the controller that runs `python -m mapkeeper` and pip.
+        description: Python on the controller that renders and builds the wheel (mapkeeper's dependencies installed).
       mapkeeper_work_dir:
         type: path
         description: Controller folder for rendered files and wheelhouses.
-      mapkeeper_prefix:
-        type: path
-        default: /opt/mapkeeper
-        description: Install prefix on the robot.
-      mapkeeper_venv:
-        type: path
-        description: mapkeeper's virtualenv on the robot.
-      mapkeeper_cli:
-        type: path
-        description: The mapkeeper command on the robot.
-      mapkeeper_spec_dir:
-        type: path
-        default: /etc/mapkeeper
-        description: Folder of the installed spec on the robot (<robot.name>.yaml).

@@ -1,17 +1,19 @@
-"""Build mapkeeper's offline wheelhouse for one robot platform, on the controller.
+"""Build mapkeeper's offline wheelhouse on the controller: the wheel, and the dependency wheels per platform.
 
-Called by the mapkeeper_install role (once per play and platform). It writes, under WORK:
+Called by the mapkeeper_install role, once per play, and only when the result is not there yet (the role
+checks the sidecar files below before it starts this script, so an unchanged fleet never runs it):
 
-- ``wheels/mapkeeper-<version>-py3-none-any.whl``: built from SOURCE with a fixed SOURCE_DATE_EPOCH,
-  so the same source gives the same bytes (an unchanged mapkeeper is never copied again). The build
-  is skipped while the source's hash is unchanged.
-- ``wheelhouse/<key>.tar``: binary wheels of mapkeeper's dependencies for the robot's machine and
-  Python (``pip download --platform ... --only-binary=:all:``), resolved against the versions the
-  robot's distro already has (``--constraint``) and without those distributions themselves: the
-  robot's venv uses them through --system-site-packages. The tar is deterministic (sorted names,
-  zero times and owners) and downloaded once per key.
+- ``wheel``: ``WORK/wheels/mapkeeper-<version>-py3-none-any.whl`` built from SOURCE with a fixed
+  SOURCE_DATE_EPOCH, so the same source gives the same bytes (an unchanged mapkeeper is never copied
+  again), and ``WORK/wheels/<source hash>.json`` = ``{"wheel", "version", "sha256"}``. The source hash
+  is the one render_fleet.py computed (pyproject.toml + mapkeeper/**).
+- ``deps``: ``WORK/wheelhouse/<key>.tar``, binary wheels of mapkeeper's dependencies for one robot
+  machine and Python (``pip download --platform ... --only-binary=:all:``), resolved against the versions
+  the robot's distro already has (``--constraint``) and without those distributions themselves: the
+  robot's venv uses them through --system-site-packages. The tar is deterministic (sorted names, zero
+  times and owners); ``WORK/wheelhouse/<key>.json`` = ``{"tar", "sha256", "files"}``.
 
-Prints one JSON document: ``{"wheel": PATH, "version": V, "deps": PATH, "deps_files": [NAME, ...]}``.
+Prints the sidecar's JSON document.
 """
 
 from __future__ import annotations
@@ -27,54 +29,58 @@ import subprocess
 import sys
 import tarfile
 from pathlib import Path
-
-
-def _source_hash(source: Path) -> str:
-    h = hashlib.sha256()
-    files = [source / "pyproject.toml", *sorted((source / "mapkeeper").rglob("*"))]
-    for f in files:
-        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
-            h.update(str(f.relative_to(source)).encode() + b"\0" + f.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
+from typing import Any
 
 
 def _norm(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
-def build_wheel(source: Path, work: Path, epoch: str) -> Path:
-    """The mapkeeper wheel of ``source`` (rebuilt only when the source changed)."""
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, sort_keys=True) + "\n", encoding="utf-8")
+    tmp.rename(path)  # the role takes the sidecar's presence as "built": it appears complete or not at all
+
+
+def build_wheel(source: Path, work: Path, source_hash: str, epoch: str) -> dict[str, Any]:
+    """Build the mapkeeper wheel of ``source``; record it in ``<source hash>.json``."""
     out = work / "wheels"
     out.mkdir(parents=True, exist_ok=True)
-    stamp = out / f".source-{_source_hash(source)}"
-    wheels = sorted(out.glob("mapkeeper-*.whl"))
-    if stamp.exists() and len(wheels) == 1:
-        return wheels[0]
-    for old in [*wheels, *out.glob(".source-*")]:
+    for old in [*out.glob("mapkeeper-*.whl"), *out.glob("*.json")]:
         old.unlink()
+    build = work / "wheel-build"
+    shutil.rmtree(build, ignore_errors=True)
     env = dict(os.environ, SOURCE_DATE_EPOCH=epoch)
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir", str(out), str(source)],
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir",
+         str(build), str(source)],
         check=True,
         env=env,
         stdout=sys.stderr,
-    )
-    wheels = sorted(out.glob("mapkeeper-*.whl"))
+    )  # fmt: skip
+    wheels = sorted(build.glob("mapkeeper-*.whl"))
     if len(wheels) != 1:
-        raise SystemExit(f"expected one mapkeeper wheel in {out}, found {[w.name for w in wheels]}")
-    stamp.touch()
-    return wheels[0]
+        raise SystemExit(f"expected one mapkeeper wheel in {build}, found {[w.name for w in wheels]}")
+    wheel = out / wheels[0].name
+    wheels[0].rename(wheel)
+    shutil.rmtree(build, ignore_errors=True)
+    doc = {"wheel": str(wheel), "version": wheel.name.split("-")[1], "sha256": _sha256(wheel)}
+    _write_json(out / f"{source_hash}.json", doc)
+    return doc
 
 
 def build_deps(
     wheel: Path, work: Path, key: str, *, machine: str, python: str, manylinux: str, constraints: list[str],
     system: list[str],
-) -> Path:  # fmt: skip
-    """The deterministic tar of dependency wheels for one platform (downloaded once per key)."""
+) -> dict[str, Any]:  # fmt: skip
+    """The deterministic tar of dependency wheels for one platform; recorded in ``<key>.json``."""
     house = work / "wheelhouse"
+    house.mkdir(parents=True, exist_ok=True)
     tar_path = house / f"{key}.tar"
-    if tar_path.exists():
-        return tar_path
     download = house / f"{key}.download"
     shutil.rmtree(download, ignore_errors=True)
     download.mkdir(parents=True)
@@ -84,11 +90,7 @@ def build_deps(
     argv = [sys.executable, "-m", "pip", "download", "--quiet", "--only-binary=:all:"]
     argv += ["--platform", f"{manylinux}_{machine}", "--python-version", python, "--implementation", "cp"]
     argv += ["--abi", abi, "--constraint", str(cfile), "--dest", str(download), str(wheel)]
-    subprocess.run(
-        argv,
-        check=True,
-        stdout=sys.stderr,
-    )
+    subprocess.run(argv, check=True, stdout=sys.stderr)
     skip = {_norm(n) for n in [*system, "mapkeeper"]}
     keep = sorted(w for w in download.glob("*.whl") if _norm(w.name.split("-")[0]) not in skip)
     tmp = tar_path.with_suffix(".tmp")
@@ -100,37 +102,44 @@ def build_deps(
             tar.addfile(info, io.BytesIO(data))
     tmp.rename(tar_path)
     shutil.rmtree(download)
-    return tar_path
+    doc = {"tar": str(tar_path), "sha256": _sha256(tar_path), "files": [w.name for w in keep]}
+    _write_json(house / f"{key}.json", doc)
+    return doc
 
 
 def main() -> int:
-    """Parse the role's arguments, build, print the JSON result."""
+    """Parse the role's arguments, build, print the sidecar's JSON."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
-    p.add_argument("--source", type=Path, required=True)
-    p.add_argument("--work", type=Path, required=True)
-    p.add_argument("--key", required=True)
-    p.add_argument("--machine", required=True)
-    p.add_argument("--python", required=True)
-    p.add_argument("--manylinux", default="manylinux2014")
-    p.add_argument("--constraint", action="append", default=[])
-    p.add_argument("--system", action="append", default=[])
-    p.add_argument("--epoch", default="315532800")
+    sub = p.add_subparsers(dest="what", required=True)
+    w = sub.add_parser("wheel", help="build the mapkeeper wheel")
+    w.add_argument("--source", type=Path, required=True)
+    w.add_argument("--work", type=Path, required=True)
+    w.add_argument("--source-hash", required=True)
+    w.add_argument("--epoch", default="315532800")
+    d = sub.add_parser("deps", help="download the dependency wheels of one platform")
+    d.add_argument("--wheel", type=Path, required=True)
+    d.add_argument("--work", type=Path, required=True)
+    d.add_argument("--key", required=True)
+    d.add_argument("--machine", required=True)
+    d.add_argument("--python", required=True)
+    d.add_argument("--manylinux", default="manylinux2014")
+    d.add_argument("--constraint", action="append", default=[])
+    d.add_argument("--system", action="append", default=[])
     a = p.parse_args()
-    wheel = build_wheel(a.source.resolve(), a.work, a.epoch)
-    deps = build_deps(
-        wheel,
-        a.work,
-        a.key,
-        machine=a.machine,
-        python=a.python,
-        manylinux=a.manylinux,
-        constraints=a.constraint,
-        system=a.system,
-    )
-    with tarfile.open(deps) as tar:
-        names = sorted(tar.getnames())
-    result = {"wheel": str(wheel), "version": wheel.name.split("-")[1], "deps": str(deps), "deps_files": names}
-    print(json.dumps(result))
+    if a.what == "wheel":
+        doc = build_wheel(a.source.resolve(), a.work, a.source_hash, a.epoch)
+    else:
+        doc = build_deps(
+            a.wheel,
+            a.work,
+            a.key,
+            machine=a.machine,
+            python=a.python,
+            manylinux=a.manylinux,
+            constraints=a.constraint,
+            system=a.system,
+        )
+    print(json.dumps(doc))
     return 0
 
 

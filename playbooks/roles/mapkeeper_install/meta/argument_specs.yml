@@ -6,8 +6,16 @@ argument_specs:
       - The controller builds mapkeeper's wheel from its checkout and downloads binary wheels of the dependencies
         for each robot's machine and Python (pip download --platform), pinning the distributions the robot's
         distro already provides. The robot installs offline (pip --no-index --find-links) into a venv made with
-        --system-site-packages, so the distro's numpy and python3-systemd are the ones used.
+        --system-site-packages, so the distro's numpy, scipy and python3-systemd are the ones used.
+      - Nothing is built again while its inputs are unchanged (the wheel per source hash, the dependency wheels per
+        platform), and nothing runs on a robot whose install stamp already names this wheel and platform.
     options:
+      mapkeeper_install_probe:
+        type: dict
+        required: true
+        description: >-
+          What mapkeeper_probe read on the robot (platform with the distro's distributions, the wheels folder's
+          hashes and listing, the install stamp, missing paths); the deploy role passes its probe.
       mapkeeper_install_system_dists:
         type: list
         elements: str

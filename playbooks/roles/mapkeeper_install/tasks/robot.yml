@@ -1,87 +1,76 @@
 ---
-- name: Create mapkeeper's folders on the robot
-  ansible.builtin.file:
-    path: "{{ item }}"
-    state: directory
-    owner: root
-    group: root
-    mode: "0755"
-  loop:
-    - "{{ mapkeeper_prefix }}"
-    - "{{ mapkeeper_prefix }}/wheels"
-    - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}"
-  become: true
+# Every step is decided from what the deploy's probe read (mapkeeper_install_probe): on a robot that already
+# has this wheelhouse and this mapkeeper, nothing here runs.
+- name: Name what this robot must have
+  vars:
+    wheels: "{{ mapkeeper_on_robot.wheels }}"
+    stamp: "{{ mapkeeper_install_wheel.sha256 }} {{ mapkeeper_install_platform.key }}"
+    on_robot: "{{ mapkeeper_install_probe.hashes[wheels] | default({}, true) }}"
+  ansible.builtin.set_fact:
+    mapkeeper_install_wheels: "{{ wheels }}"
+    mapkeeper_install_stamp: "{{ stamp }}"
+    mapkeeper_install_copy_deps: "{{ on_robot[mapkeeper_install_platform.key ~ '.tar'] | default('') != mapkeeper_install_deps.sha256 }}"
+    mapkeeper_install_copy_wheel: "{{ on_robot[mapkeeper_install_wheel.wheel | basename] | default('') != mapkeeper_install_wheel.sha256 }}"
+    mapkeeper_install_unpacked: "{{ mapkeeper_install_platform.key in (mapkeeper_install_probe.listing[wheels] | default([], true)) }}"
+    mapkeeper_install_venv: "{{ (mapkeeper_venv ~ '/bin/python') not in mapkeeper_install_probe.missing }}"
+    mapkeeper_install_needed: "{{ (mapkeeper_install_probe.read[mapkeeper_on_robot.install_stamp] | default('', true) | trim) != stamp }}"
 
 - name: Copy the dependency wheels for this robot's platform
   ansible.builtin.copy:
-    src: "{{ mapkeeper_install_wheelhouse.deps }}"
-    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}.tar"
+    src: "{{ mapkeeper_install_deps.tar }}"
+    dest: "{{ mapkeeper_install_wheels }}/{{ mapkeeper_install_platform.key }}.tar"
     owner: root
     group: root
     mode: "0644"
   become: true
-
-- name: Unpack the dependency wheels
-  ansible.builtin.unarchive:
-    src: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}.tar"
-    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}"
-    remote_src: true
-    creates: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}/{{ mapkeeper_install_wheelhouse.deps_files | first }}"
-  become: true
-  when: mapkeeper_install_wheelhouse.deps_files | length > 0
+  when: mapkeeper_install_copy_deps | bool
 
 - name: Copy mapkeeper's wheel
   ansible.builtin.copy:
-    src: "{{ mapkeeper_install_wheelhouse.wheel }}"
-    dest: "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_wheelhouse.wheel | basename }}"
+    src: "{{ mapkeeper_install_wheel.wheel }}"
+    dest: "{{ mapkeeper_install_wheels }}/{{ mapkeeper_install_wheel.wheel | basename }}"
     owner: root
     group: root
     mode: "0644"
   become: true
-  register: mapkeeper_install_wheel_copy
+  when: mapkeeper_install_copy_wheel | bool
 
-- name: Create the venv (with the distro's packages visible)
-  ansible.builtin.command:
-    argv: [/usr/bin/python3, -m, venv, --system-site-packages, "{{ mapkeeper_venv }}"]
-    creates: "{{ mapkeeper_venv }}/bin/python"
+- name: Install mapkeeper and its dependencies offline (unpack, venv, pip; only the steps still due)
+  ansible.builtin.shell:
+    cmd: |
+      set -euo pipefail
+      cd {{ mapkeeper_install_wheels | quote }}
+      {% if mapkeeper_install_copy_deps or not mapkeeper_install_unpacked %}
+      # the dependency wheels, unpacked into a new folder and renamed when complete
+      rm -rf {{ key }}.tmp && mkdir {{ key }}.tmp && tar -xf {{ key }}.tar -C {{ key }}.tmp
+      rm -rf {{ key }} && mv {{ key }}.tmp {{ key }}
+      {% endif %}
+      {% if not mapkeeper_install_venv %}
+      # the distro's packages stay visible; pip runs from the distro's pip wheel, which python3-venv depends on
+      # (ensurepip would first install pip into the venv: seconds of CPU for a tool the robot never runs itself)
+      /usr/bin/python3 -m venv --without-pip --system-site-packages {{ mapkeeper_venv | quote }}
+      {% endif %}
+      {% if mapkeeper_install_needed %}
+      py={{ mapkeeper_venv | quote }}/bin/python
+      if "$py" -c 'import pip' 2>/dev/null; then runpip="-m pip"
+      elif whl=$(ls /usr/share/python-wheels/pip-*.whl 2>/dev/null | sort -V | tail -n 1) && [ -n "$whl" ]; then runpip="$whl/pip"
+      else "$py" -m ensurepip --default-pip >/dev/null; runpip="-m pip"
+      fi
+      pip() { "$py" $runpip "$@" --no-index --disable-pip-version-check --find-links . --find-links {{ key }}; }
+      had=$("$py" -c 'import importlib.metadata as m; print(m.version("mapkeeper"))' 2>/dev/null || true)
+      pip install {{ wheel }}
+      # a mapkeeper of the same version number but other bytes counts as satisfied: put this one in place
+      [ -z "$had" ] || pip install --no-deps --force-reinstall {{ wheel }}
+      printf '%s\n' {{ mapkeeper_install_stamp | quote }} > {{ mapkeeper_on_robot.install_stamp | quote }}
+      {% endif %}
+    executable: /bin/bash
+  vars:
+    key: "{{ mapkeeper_install_platform.key | quote }}"
+    wheel: "{{ mapkeeper_install_wheel.wheel | basename | quote }}"
   become: true
-
-- name: Install mapkeeper and its dependencies offline
-  ansible.builtin.command:
-    argv:
-      - "{{ mapkeeper_venv }}/bin/python"
-      - -m
-      - pip
-      - install
-      - --no-index
-      - --disable-pip-version-check
-      - --find-links
-      - "{{ mapkeeper_prefix }}/wheels"
-      - --find-links
-      - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_platform.key }}"
-      - "mapkeeper=={{ mapkeeper_install_wheelhouse.version }}"
-  become: true
-  register: mapkeeper_install_pip
-  changed_when: "'Successfully installed' in mapkeeper_install_pip.stdout"
-
-- name: Reinstall mapkeeper when its wheel changed under the same version
-  ansible.builtin.command:
-    argv:
-      - "{{ mapkeeper_venv }}/bin/python"
-      - -m
-      - pip
-      - install
-      - --no-index
-      - --no-deps
-      - --force-reinstall
-      - --disable-pip-version-check
-      - "{{ mapkeeper_prefix }}/wheels/{{ mapkeeper_install_wheelhouse.wheel | basename }}"
-  become: true
-  when:
-    - mapkeeper_install_wheel_copy is changed
-    - mapkeeper_install_pip is not changed
+  when: mapkeeper_install_copy_deps or not mapkeeper_install_unpacked or not mapkeeper_install_venv or mapkeeper_install_needed
   changed_when: true
 
 - name: Record whether mapkeeper changed on this robot
   ansible.builtin.set_fact:
-    mapkeeper_install_changed: "{{ mapkeeper_install_wheel_copy is changed or mapkeeper_install_pip is changed }}"
+    mapkeeper_install_changed: "{{ mapkeeper_install_needed | bool and not ansible_check_mode }}"

@@ -11,7 +11,7 @@
   ansible.builtin.set_fact:
     mapkeeper_maps_keepout_yaml: "{{ lookup('ansible.builtin.file', mapkeeper_maps_keepout_mask) | from_yaml }}"
     mapkeeper_maps_keepout_stage: "{{ mapkeeper_robot.home }}/.cache/mapkeeper/keepout"
-    mapkeeper_maps_keepout_name: "{{ mapkeeper_maps.live }}_keepout"
+    mapkeeper_maps_keepout_name: "{{ mapkeeper_names.keepout_mask | splitext | first }}"
 
 - name: Name the installed image after the live map
   ansible.builtin.set_fact:
