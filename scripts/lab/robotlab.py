@@ -4,7 +4,7 @@ Test scaffolding for the playbooks' end-to-end tests and the deploy benchmark; n
 part of the product. Run as root on Debian 12 (FIELD_NOTES.md, "Test setups that work here"):
 
     python3 scripts/lab/robotlab.py rootfs            build or restore the cached root tree
-    python3 scripts/lab/robotlab.py up --robots 5     boot five robots, print where their inventory is
+    python3 scripts/lab/robotlab.py up --robots 5     boot five robots (up to 20), print where their inventory is
     python3 scripts/lab/robotlab.py ssh NAME [CMD]    a shell on a robot (pinned host key)
     python3 scripts/lab/robotlab.py down              tear everything down (safe to rerun after a crash)
 
@@ -64,6 +64,7 @@ __all__ = [
 ]
 
 PREFIX = "mklab"
+MAX_ROBOTS = 20
 HUB = f"{PREFIX}-hub"
 BRIDGE = f"{PREFIX}0"
 SUBNET = "10.200.0"
@@ -75,9 +76,11 @@ LOCK_PATH = Path(os.environ.get("MAPKEEPER_LAB_LOCK", "/run/mapkeeper-lab.lock")
 PROPAGATE = Path("/run/systemd/nspawn/propagate")
 REPO = Path(__file__).resolve().parents[2]
 
-# What the robots' distro gives mapkeeper's venv (--system-site-packages) plus what a booted,
-# SSH-reachable systemd host needs. `sudo` and `iproute2` are also held (apt-mark hold) as the lab's
-# stand-ins for the robots' held L4T packages, which no playbook may touch.
+# What the robots' distro gives mapkeeper's venv (--system-site-packages: numpy, scipy, PIL, yaml and
+# systemd, as Ubuntu 22.04's python3-* packages do on the robots) plus what a booted, SSH-reachable systemd
+# host needs. `sudo` and `iproute2` are also held (apt-mark hold) as the lab's stand-ins for the robots'
+# held L4T packages, which no playbook may touch. A tree with more packages: ensure_rootfs(packages=...)
+# (or `robotlab.py rootfs --package NAME ...`); the package list is part of the cache key.
 PACKAGES = (
     "systemd",
     "systemd-sysv",
@@ -86,6 +89,7 @@ PACKAGES = (
     "python3-venv",
     "python3-systemd",
     "python3-numpy",
+    "python3-scipy",
     "python3-pil",
     "python3-yaml",
     "openssh-server",
@@ -93,7 +97,8 @@ PACKAGES = (
     "sudo",
 )
 HELD = ("sudo", "iproute2")
-TREE_VERSION = "3"  # bump when the customisation below changes: it is part of the cache key
+KEEP_TREES = 3  # cached root trees (one per package list) kept in CACHE_DIR
+TREE_VERSION = "5"  # bump when the customisation below changes: it is part of the cache key
 
 SETUP_SCRIPT = r"""#!/bin/sh
 # mapkeeper robot lab (TEST SCAFFOLDING): per-robot identity from /mklab, bound read-only by the lab.
@@ -110,6 +115,11 @@ install -m 600 -o "$ROBOT_USER" -g "$ROBOT_USER" /mklab/authorized_keys "$ROBOT_
 echo "$ROBOT_USER ALL=(ALL) NOPASSWD:ALL" > /etc/sudoers.d/mklab-robot
 grep -q " $(hostname)\$" /etc/hosts || echo "127.0.1.1 $(hostname)" >> /etc/hosts
 chmod 440 /etc/sudoers.d/mklab-robot
+# The robot's own colcon workspace (hand-written package files, no mapkeeper header), as on a real robot.
+if [ -d /mklab/workspace ] && [ ! -e "$ROBOT_HOME/ros2_ws" ]; then
+  cp -r /mklab/workspace "$ROBOT_HOME/ros2_ws"
+  chown -R "$ROBOT_USER:$ROBOT_USER" "$ROBOT_HOME/ros2_ws"
+fi
 """
 
 SETUP_UNIT = """\
@@ -148,37 +158,102 @@ case ":$PATH:" in *:/opt/ros/humble/bin:*) ;; *) export PATH=/opt/ros/humble/bin
 FAKE_ROS2 = """\
 #!/bin/sh
 # FAKE `ros2` of the mapkeeper robot lab (TEST SCAFFOLDING): logs its arguments, then sleeps until
-# stopped, so a unit running `ros2 launch ...` stays active like the real one.
+# stopped, so a unit running `ros2 launch ...` stays active like the real one. The sleep is the main
+# process itself, so the unit's KillSignal (SIGINT, as `ros2 launch` wants) ends it at once.
 echo "fake ros2 (mapkeeper lab scaffolding): $*"
-trap 'exit 0' TERM INT
-while :; do sleep 3600 & wait $!; done
+exec sleep infinity
 """
 
 
-FAKE_COLCON = r"""#!/bin/sh
+FAKE_COLCON = r"""#!/usr/bin/python3
 # FAKE `colcon` of the mapkeeper robot lab (TEST SCAFFOLDING): `colcon build [--packages-select P...]`
-# copies each src/P/{config,launch} to install/P/share/P/ and writes install/setup.bash, which is all
-# the units and launch files of the test robots look at.
-set -eu
-[ "${1:-}" = build ] || { echo "fake colcon: only 'build'" >&2; exit 2; }
-shift
-pkgs=""
-while [ $# -gt 0 ]; do
-  case $1 in
-    --packages-select) shift; while [ $# -gt 0 ] && [ "${1#-}" = "$1" ]; do pkgs="$pkgs $1"; shift; done ;;
-    *) shift ;;
-  esac
-done
-[ -n "$pkgs" ] || pkgs=$(ls src)
-for p in $pkgs; do
-  mkdir -p "install/$p/share/$p"
-  for d in config launch; do
-    if [ -d "src/$p/$d" ]; then rm -rf "install/$p/share/$p/$d"; cp -r "src/$p/$d" "install/$p/share/$p/"; fi
-  done
-  echo "fake colcon (mapkeeper lab scaffolding): built $p"
-done
-echo "# FAKE colcon install of the mapkeeper robot lab (test scaffolding)" > install/setup.bash
+# installs each package of src/ the way colcon's ament_python build places what the units and launch
+# files look at: exactly the data_files its setup.py names (setup.py runs with a stand-in setup()), under
+# install/P/ (so get_package_share_directory(P) = install/P/share/P), and writes install/setup.bash. A
+# file that setup.py does not name never reaches share/, as with the real colcon.
+import os, shutil, sys, types
+
+args = sys.argv[1:]
+if not args or args[0] != "build":
+    sys.exit("fake colcon: only 'build'")
+pkgs = []
+if "--packages-select" in args:
+    for a in args[args.index("--packages-select") + 1:]:
+        if a.startswith("-"):
+            break
+        pkgs.append(a)
+pkgs = pkgs or sorted(os.listdir("src"))
+ws = os.getcwd()
+for p in pkgs:
+    src = os.path.join(ws, "src", p)
+    if not os.path.isfile(os.path.join(src, "setup.py")):
+        sys.exit(f"fake colcon: src/{p} has no setup.py")
+    captured = {}
+    fake = types.ModuleType("setuptools")
+    fake.setup = lambda **kw: captured.update(kw)
+    fake.find_packages = lambda *a, **kw: []
+    sys.modules["setuptools"] = fake
+    os.chdir(src)
+    code = compile(open("setup.py").read(), os.path.join(src, "setup.py"), "exec")
+    exec(code, {"__name__": "__main__", "__file__": "setup.py"})
+    os.chdir(ws)
+    for dest, files in captured.get("data_files", []):
+        target = os.path.join(ws, "install", p, dest)
+        os.makedirs(target, exist_ok=True)
+        for f in files:
+            shutil.copy2(os.path.join(src, f), target)
+    print(f"fake colcon (mapkeeper lab scaffolding): built {p}")
+with open(os.path.join(ws, "install", "setup.bash"), "w") as f:
+    f.write("# FAKE colcon install of the mapkeeper robot lab (test scaffolding)\n")
 """
+
+
+def robot_package(package: str, *, setup_py: str | None = None) -> dict[str, str]:
+    """The robot's own ament_python package as its owner wrote it (TEST SCAFFOLDING), ``{path: text}``.
+
+    Like the seed robot's (chapter 11): hand-written launch files that start the navigation stack, a
+    slam.yaml, and a setup.py that installs launch/*.launch.py and config/*.yaml (``setup_py`` replaces
+    it, e.g. one naming only config/slam.yaml). None of it carries mapkeeper's header.
+    """
+    launch = (
+        '"""{what} of this robot, written by hand (mapkeeper robot lab stand-in; the real one starts Nav2)."""\n'
+        "from launch import LaunchDescription\n\n\n"
+        "def generate_launch_description():\n"
+        "    return LaunchDescription([])  # the robot's own nodes: slam_toolbox, Nav2 (autostart: True)\n"
+    )
+    default_setup = (
+        "import os\nfrom glob import glob\n\nfrom setuptools import setup\n\n"
+        f"package_name = {package!r}\n\n"
+        "setup(\n"
+        "    name=package_name,\n"
+        "    version='0.0.1',\n"
+        "    packages=[package_name],\n"
+        "    data_files=[\n"
+        "        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),\n"
+        "        ('share/' + package_name, ['package.xml']),\n"
+        "        (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),\n"
+        "        (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),\n"
+        "    ],\n"
+        ")\n"
+    )
+    return {
+        "package.xml": (
+            '<?xml version="1.0"?>\n<package format="3">\n'
+            f"  <name>{package}</name>\n  <version>0.0.1</version>\n"
+            "  <description>The robot's base package (mapkeeper robot lab stand-in)</description>\n"
+            '  <maintainer email="owner@robot">owner</maintainer>\n  <license>Apache-2.0</license>\n'
+            "  <export><build_type>ament_python</build_type></export>\n</package>\n"
+        ),
+        "setup.py": setup_py if setup_py is not None else default_setup,
+        f"resource/{package}": "",
+        f"{package}/__init__.py": "",
+        "launch/nav.launch.py": launch.format(what="Always-on navigation"),
+        "launch/nav_slam.launch.py": launch.format(what="Navigation with mapping (exploration)"),
+        "config/slam.yaml": (
+            "# slam_toolbox parameters of this robot, written by hand (mapkeeper robot lab stand-in)\n"
+            "slam_toolbox:\n  ros__parameters:\n    base_frame: base_link\n    max_laser_range: 8.0\n"
+        ),
+    }
 
 
 # The nspawn processes this process started: kept referenced until teardown reaps them (a Popen
@@ -267,9 +342,8 @@ def debian_mirror() -> str:
     return "http://deb.debian.org/debian"
 
 
-def _cache_key(mirror: str) -> str:
-    material = "\n".join([SUITE, mirror, *PACKAGES, *HELD, TREE_VERSION, SETUP_UNIT, SSHD_CONF])
-    material += FAKE_SETUP_BASH + FAKE_ROS2 + FAKE_COLCON
+def _cache_key(mirror: str, packages: Sequence[str]) -> str:
+    material = "\n".join([SUITE, mirror, *packages, *HELD, TREE_VERSION, SETUP_UNIT, SSHD_CONF])
     return hashlib.sha256(material.encode()).hexdigest()[:16]
 
 
@@ -298,10 +372,6 @@ def _customise(root: Path) -> None:
         mask = root / "etc/systemd/system" / unit
         if not mask.exists() and not mask.is_symlink():
             mask.symlink_to("/dev/null")
-    _write(root / "opt/ros/humble/setup.bash", FAKE_SETUP_BASH)
-    _write(root / "opt/ros/humble/bin/ros2", FAKE_ROS2, 0o755)
-    _write(root / "opt/ros/humble/bin/colcon", FAKE_COLCON, 0o755)
-    _write(root / "opt/ros/humble/MAPKEEPER-LAB-FAKE-ROS", "test scaffolding of the mapkeeper robot lab\n")
     _run("chroot", str(root), "apt-mark", "hold", *HELD)
     _run("chroot", str(root), "apt-get", "clean")
     for junk in (root / "var/lib/apt/lists").glob("*_*"):
@@ -311,13 +381,15 @@ def _customise(root: Path) -> None:
     shutil.rmtree(root / "usr/share/locale", ignore_errors=True)
 
 
-def ensure_rootfs(dest: Path, *, cache_dir: Path = CACHE_DIR) -> tuple[Path, bool]:
+def ensure_rootfs(dest: Path, *, cache_dir: Path = CACHE_DIR, packages: Sequence[str] = PACKAGES) -> tuple[Path, bool]:
     """Restore the cached tree into ``dest`` (building the cache first when absent).
 
-    Returns ``(dest, built)``; ``built`` is True when debootstrap ran.
+    ``packages`` are debootstrap's --include list (PACKAGES plus whatever a test needs); each list has its
+    own cached tree. Returns ``(dest, built)``; ``built`` is True when debootstrap ran.
     """
+    packages = sorted(set(packages))
     mirror = debian_mirror()
-    key = _cache_key(mirror)
+    key = _cache_key(mirror, packages)
     tarball = cache_dir / f"rootfs-{SUITE}-{key}.tar.zst"
     built = False
     if not tarball.exists():
@@ -327,21 +399,31 @@ def ensure_rootfs(dest: Path, *, cache_dir: Path = CACHE_DIR) -> tuple[Path, boo
         shutil.rmtree(work, ignore_errors=True)
         _log(f"building the robot root tree from {mirror} (debootstrap {SUITE} minbase, about a minute)")
         t0 = time.monotonic()
-        _run("debootstrap", "--variant=minbase", f"--include={','.join(PACKAGES)}", SUITE, str(work), mirror)
+        _run("debootstrap", "--variant=minbase", f"--include={','.join(packages)}", SUITE, str(work), mirror)
         _customise(work)
         tmp = tarball.with_suffix(".tmp")
         _run("tar", "-C", str(work), "--numeric-owner", "--xattrs", "-I", "zstd -T0 -3", "-cf", str(tmp), ".")
         tmp.rename(tarball)
         shutil.rmtree(work, ignore_errors=True)
-        for old in cache_dir.glob(f"rootfs-{SUITE}-*.tar.zst"):
-            if old != tarball:
-                old.unlink()
         _log(f"root tree cached in {tarball} ({time.monotonic() - t0:.0f} s)")
+    os.utime(tarball)  # last use: the least recently used trees beyond KEEP_TREES are removed
+    trees = sorted(cache_dir.glob(f"rootfs-{SUITE}-*.tar.zst"), key=lambda t: t.stat().st_mtime, reverse=True)
+    for old in trees[KEEP_TREES:]:
+        old.unlink()
     if dest.exists():
         shutil.rmtree(dest)
     dest.mkdir(parents=True)
     _run("tar", "-C", str(dest), "--numeric-owner", "--xattrs", "-I", "zstd -T0", "-xf", str(tarball))
+    _add_fake_ros(dest)
     return dest, built
+
+
+def _add_fake_ros(root: Path) -> None:
+    """The FAKE ROS 2 install, written into each restored tree (not cached: changing it costs no rebuild)."""
+    _write(root / "opt/ros/humble/setup.bash", FAKE_SETUP_BASH)
+    _write(root / "opt/ros/humble/bin/ros2", FAKE_ROS2, 0o755)
+    _write(root / "opt/ros/humble/bin/colcon", FAKE_COLCON, 0o755)
+    _write(root / "opt/ros/humble/MAPKEEPER-LAB-FAKE-ROS", "test scaffolding of the mapkeeper robot lab\n")
 
 
 def make_spec(base: Path, out: Path, *, name: str, user: str) -> Path:
@@ -487,9 +569,18 @@ def boot(
     base_spec: Path = REPO / "specs" / "rosorin.yaml",
     lab_dir: Path = LAB_DIR,
     cache_dir: Path = CACHE_DIR,
-    timeout_s: float = 60.0,
+    timeout_s: float | None = None,
+    packages: Sequence[str] = PACKAGES,
+    workspace: bool = True,
 ) -> Lab:
-    """Tear down any leftover lab, then boot ``count`` robots and wait until each answers over SSH."""
+    """Tear down any leftover lab, then boot ``count`` robots and wait until each answers over SSH.
+
+    ``count`` is 1 to MAX_ROBOTS. Each robot gets its own user, SSH identity and spec (:func:`make_spec`)
+    and, with ``workspace``, a colcon workspace holding its own hand-written package (:func:`robot_package`).
+    ``timeout_s`` (default 30 s plus 3 s per robot) bounds the wait for all of them to answer.
+    """
+    if not 1 <= count <= MAX_ROBOTS:
+        raise LabError(f"the lab boots 1 to {MAX_ROBOTS} robots (asked for {count})")
     if os.geteuid() != 0:
         raise LabError("the robot lab needs root (network namespaces, systemd-nspawn)")
     for tool in ("systemd-nspawn", "debootstrap", "ip", "nsenter", "ssh", "ssh-keygen", "zstd", "tar"):
@@ -498,7 +589,10 @@ def boot(
     teardown(lab_dir=lab_dir)
     lab_dir.mkdir(parents=True)
     (lab_dir / "cp").mkdir()
-    root, _ = ensure_rootfs(lab_dir / "root", cache_dir=cache_dir)
+    root, _ = ensure_rootfs(lab_dir / "root", cache_dir=cache_dir, packages=packages)
+    import yaml
+
+    package = yaml.safe_load(base_spec.read_text(encoding="utf-8"))["robot"]["package"]
     names = [f"robot{i + 1}" for i in range(count)]
     addresses = _setup_network(names)
     authorized = _keygen(lab_dir / "id_ed25519", "mapkeeper-lab-controller")
@@ -516,6 +610,9 @@ def boot(
         (rdir / "setup.sh").write_text(SETUP_SCRIPT, encoding="utf-8")
         (rdir / "robot.env").write_text(f"ROBOT_USER={user}\nROBOT_HOME={home}\n", encoding="utf-8")
         make_spec(base_spec, lab_dir / "specs" / f"{name}.yaml", name=name, user=user)
+        if workspace:
+            for rel, text in robot_package(package).items():
+                _write(rdir / "workspace" / "src" / package / rel, text)
         log = (rdir / "console.log").open("wb")
         proc = subprocess.Popen(
             [
@@ -543,6 +640,7 @@ def boot(
         procs.append((name, addr, user, proc))
     (lab_dir / "known_hosts").write_text("\n".join(known) + "\n", encoding="utf-8")
     robots: list[Robot] = []
+    timeout_s = timeout_s if timeout_s is not None else 30.0 + 3.0 * count
     deadline = t0 + timeout_s
     for name, addr, user, proc in procs:
         while True:
@@ -787,9 +885,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """The lab's command line (see the module docstring)."""
     parser = argparse.ArgumentParser(prog="robotlab", description=__doc__.split("\n\n")[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("rootfs", help="build (when absent) and restore the cached root tree; print timings")
+    rf = sub.add_parser("rootfs", help="build (when absent) and restore the cached root tree; print timings")
     up = sub.add_parser("up", help="boot robots (tears down a leftover lab first)")
-    up.add_argument("--robots", type=int, default=1)
+    up.add_argument("--robots", type=int, default=1, help=f"how many (1 to {MAX_ROBOTS})")
+    for sp in (rf, up):
+        sp.add_argument("--package", action="append", default=[], help="one more Debian package in the root tree")
     sh = sub.add_parser("ssh", help="ssh to a booted robot through the hub namespace")
     sh.add_argument("name")
     sh.add_argument("command", nargs="*")
@@ -804,14 +904,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.cmd == "rootfs":
             t0 = time.monotonic()
-            dest, built = ensure_rootfs(LAB_DIR / "root-check")
+            dest, built = ensure_rootfs(LAB_DIR / "root-check", packages=[*PACKAGES, *args.package])
             took = time.monotonic() - t0
             size = _run("du", "-sm", str(dest)).stdout.split()[0]
             shutil.rmtree(dest)
             print(f"root tree {'built and ' if built else ''}restored in {took:.1f} s ({size} MB)")
         elif args.cmd == "up":
             with exclusive():
-                lab = boot(args.robots)
+                lab = boot(args.robots, packages=[*PACKAGES, *args.package])
             print(f"{len(lab.robots)} robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
             for r in lab.robots:
                 print(f"  {r.name} {r.user}@{r.address} spec {r.spec}")

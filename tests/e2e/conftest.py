@@ -8,6 +8,7 @@ must leave nothing behind (namespaces, processes, cgroups, mounts, files).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import shutil
@@ -16,6 +17,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -41,6 +43,7 @@ class PlayResult:
     rc: int
     out: str
     recap: dict[str, dict[str, int]]
+    profile: list[dict[str, Any]]
 
     def changed(self, host: str) -> int:
         """The host's changed= counter."""
@@ -50,6 +53,22 @@ class PlayResult:
         """The host's failed= counter (plus unreachable=)."""
         return self.recap[host]["failed"] + self.recap[host]["unreachable"]
 
+    def ran_on_robot(self, host: str) -> list[str]:
+        """The actions of the tasks that really ran on ``host`` (not skipped, not on the controller)."""
+        return [
+            r["action"].removeprefix("ansible.builtin.").removeprefix("ansible.legacy.")
+            for r in self.profile
+            if r["host"] == host
+            and r["status"] in {"ok", "changed"}
+            and not r["delegated"]
+            and r["action"].removeprefix("ansible.builtin.").removeprefix("ansible.legacy.") not in CONTROLLER_ACTIONS
+        ]
+
+
+CONTROLLER_ACTIONS = {
+    "set_fact", "assert", "debug", "include_tasks", "include_role", "import_role", "validate_argument_spec", "meta",
+}  # fmt: skip
+"""Actions that never reach the robot (Ansible runs them on the controller)."""
 
 _RECAP = re.compile(r"^(\S+)\s+:\s+((?:\w+=\d+\s*)+)$", re.MULTILINE)
 
@@ -60,6 +79,7 @@ class LabControl:
     def __init__(self, lab: robotlab.Lab, work: Path) -> None:
         self.lab = lab
         self.work = work
+        self.plays = 0
 
     def play(
         self,
@@ -78,12 +98,16 @@ class LabControl:
         if check:
             argv += ["--check", "--diff"]
         argv += list(args)
+        self.plays += 1
+        profile = self.work / f"profile-{self.plays}.json"
         env = dict(os.environ)
         env.update(
             ANSIBLE_CONFIG=str(PLAYBOOKS / "ansible.cfg"),
             ANSIBLE_SSH_CONTROL_PATH_DIR=self.lab.control_path_dir,
             ANSIBLE_NOCOLOR="1",
             ANSIBLE_FORCE_COLOR="0",
+            ANSIBLE_CALLBACKS_ENABLED="mapkeeper_profile",
+            MAPKEEPER_PROFILE=str(profile),
             PYTHONWARNINGS="ignore::DeprecationWarning",
         )
         proc = subprocess.run(argv, cwd=PLAYBOOKS, env=env, capture_output=True, text=True, timeout=900, check=False)
@@ -92,7 +116,8 @@ class LabControl:
             m.group(1): {k: int(v) for k, v in (kv.split("=") for kv in m.group(2).split())}
             for m in _RECAP.finditer(proc.stdout.split("PLAY RECAP")[-1])
         }
-        return PlayResult(proc.returncode, out, recap)
+        rows = json.loads(profile.read_text(encoding="utf-8"))["tasks"] if profile.exists() else []
+        return PlayResult(proc.returncode, out, recap, rows)
 
     def sh(self, robot: str, command: str) -> subprocess.CompletedProcess[str]:
         """Run a shell command as root inside a robot (nsenter into its namespaces)."""

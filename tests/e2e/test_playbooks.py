@@ -1,8 +1,11 @@
 """The playbooks against real robots: booted systemd containers reached over SSH with pinned host keys.
 
-The tests run in file order and build on each other (one lab per session): deploy one robot, prove
-idempotence and drift reporting, install its first map, deploy the fleet, back up robot1 and restore
-the bundle on robot2, then show that a bad bundle leaves robot2's kept map and navigation as they were.
+The tests run in file order and build on each other (one lab per session): deploy one robot (its own
+hand-written launch files and slam.yaml are kept as backups), prove that a rerun touches nothing and runs
+nothing on the robot but the probe, report drift, install its first map and a keepout mask (from a spec
+without maps.live), refuse a package whose setup.py does not install what the launch files open, deploy
+the fleet, find drift on exactly the one hand-edited robot of five, back up robot1 and restore the bundle
+on robot2, then show that a bad bundle leaves robot2's kept map and navigation as they were.
 """
 
 from __future__ import annotations
@@ -13,12 +16,53 @@ import tarfile
 from pathlib import Path
 
 import pytest
+import yaml
 
+from mapkeeper.onrobot import GENERATED_MARK, ON_ROBOT
+from scripts.lab import robotlab
 from tests.e2e.conftest import ROBOTS, LabControl
-from tests.helpers import run_cli
+from tests.helpers import REPO, run_cli
 
 SERVICES = ("rosorin-base", "rosorin-nav", "rosorin-mapkeeper")
 ORIGINAL = "room_20260928"
+PACKAGE = "rosorin_base"
+HAND_WRITTEN = ("launch/nav.launch.py", "launch/nav_slam.launch.py", "config/slam.yaml")
+RENDER_CACHE = REPO / ".cache" / "playbooks" / "render"
+
+
+def _package(n: int) -> str:
+    return f"/home/lab{n}/ros2_ws/src/{PACKAGE}"
+
+
+def _launch_opens(lab: LabControl, robot: str) -> list[str]:
+    """What the robot's rendered launch files open (spec.resolved.json, render output on the controller)."""
+    doc = json.loads((RENDER_CACHE / robot / "spec.resolved.json").read_text(encoding="utf-8"))
+    opens: list[str] = doc["launch_opens"]
+    assert opens and all(p.startswith(f"/home/{lab.lab.robot(robot).user}/ros2_ws/install/") for p in opens)
+    return opens
+
+
+def _backups(lab: LabControl, robot: str, path: str) -> list[str]:
+    """The backups Ansible's copy kept of ``path`` (``<path>.<pid>.<date>@<time>~``), oldest first."""
+    out = lab.out(robot, f"ls -1tr {path}.*~ 2>/dev/null || true")
+    return out.split() if out else []
+
+
+def _assert_hand_written_files_kept(lab: LabControl, robot: str, n: int, out: str) -> None:
+    """Each hand-written file is replaced by mapkeeper's and kept, unchanged, in a backup the play named."""
+    own = robotlab.robot_package(PACKAGE)
+    for rel in HAND_WRITTEN:
+        path = f"{_package(n)}/{rel}"
+        assert GENERATED_MARK in lab.out(robot, f"head -3 {path}")
+        backups = _backups(lab, robot, path)
+        assert len(backups) == 1, (path, backups)
+        assert lab.out(robot, f"cat {backups[0]}") == own[rel].rstrip("\n")
+        assert f"{path} was not written by mapkeeper" in out and backups[0] in out
+
+
+def _assert_launch_paths_present(lab: LabControl, robot: str) -> None:
+    for path in _launch_opens(lab, robot):
+        lab.out(robot, f"test -f {path}")
 
 
 def _first_map(folder: Path) -> Path:
@@ -50,6 +94,10 @@ def test_deploy_installs_files_units_and_the_supervisor(lab: LabControl) -> None
     r = lab.play("deploy.yml", limit="robot1")
     assert r.rc == 0, r.out[-4000:]
     assert r.failed("robot1") == 0 and r.changed("robot1") > 0
+    # 10.2: the robot's own nav.launch.py, nav_slam.launch.py and slam.yaml are kept beside mapkeeper's
+    _assert_hand_written_files_kept(lab, "robot1", 1, r.out)
+    # 10.3: every path the rendered launch files open exists after the deploy
+    _assert_launch_paths_present(lab, "robot1")
     home = "/home/lab1"
     for path in (
         f"{home}/ros2_ws/src/rosorin_base/config/slam.yaml",
@@ -71,16 +119,25 @@ def test_deploy_installs_files_units_and_the_supervisor(lab: LabControl) -> None
     pid = lab.out("robot1", "systemctl show rosorin-mapkeeper -p MainPID --value")
     assert "mapkeeper supervise" in lab.out("robot1", f"tr '\\0' ' ' < /proc/{pid}/cmdline")
     # The venv uses the distro's numpy (--system-site-packages), not a wheel.
-    numpy_at = lab.out("robot1", "/opt/mapkeeper/venv/bin/python -c 'import numpy; print(numpy.__file__)'")
-    assert numpy_at.startswith("/usr/lib/python3/dist-packages/")
+    for dist in ("numpy", "scipy"):
+        at = lab.out("robot1", f"/opt/mapkeeper/venv/bin/python -c 'import {dist}; print({dist}.__file__)'")
+        assert at.startswith("/usr/lib/python3/dist-packages/"), at
     # The lab's stand-ins for held L4T packages are still held.
     assert lab.out("robot1", "dpkg --get-selections | grep -c hold") == "2"
 
 
-def test_second_deploy_changes_nothing(lab: LabControl) -> None:
+def test_second_deploy_changes_nothing_and_runs_nothing_but_the_probe(lab: LabControl) -> None:
+    rendered = (RENDER_CACHE / "robot1" / "spec.resolved.json").stat().st_mtime_ns
+    wheels = sorted((p.name, p.stat().st_mtime_ns) for p in (REPO / ".cache" / "playbooks").glob("wheel*/*"))
     r = lab.play("deploy.yml", limit="robot1")
     assert r.rc == 0, r.out[-4000:]
     assert r.changed("robot1") == 0, r.out[-6000:]
+    # 16.2: one module call on the robot (every other answer comes from it), nothing rebuilt on the controller
+    assert r.ran_on_robot("robot1") == ["mapkeeper_probe"], r.ran_on_robot("robot1")
+    assert (RENDER_CACHE / "robot1" / "spec.resolved.json").stat().st_mtime_ns == rendered
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in (REPO / ".cache" / "playbooks").glob("wheel*/*")) == wheels
+    for rel in HAND_WRITTEN:  # no second backup of anything
+        assert len(_backups(lab, "robot1", f"{_package(1)}/{rel}")) == 1
 
 
 def test_check_diff_reports_drift_and_changes_nothing(lab: LabControl) -> None:
@@ -101,6 +158,10 @@ def test_check_diff_reports_drift_and_changes_nothing(lab: LabControl) -> None:
     fix = lab.play("deploy.yml", limit="robot1")
     assert fix.rc == 0, fix.out[-4000:]
     assert "max_laser_range: 8.0" in lab.out("robot1", f"grep max_laser_range {slam}")
+    # the hand edit is kept too (every copy keeps a backup), but it was mapkeeper's file: no adoption notice
+    newest = _backups(lab, "robot1", slam)[-1]
+    assert lab.out("robot1", f"sha256sum {newest}").split()[0] == edited
+    assert "was not written by mapkeeper" not in fix.out
     # Only the service whose files changed restarted: navigation yes, the base no.
     assert lab.out("robot1", "systemctl show rosorin-nav -p MainPID --value") != nav_pid
     assert lab.out("robot1", "systemctl show rosorin-base -p MainPID --value") == base_pid
@@ -134,8 +195,16 @@ def test_keepout_installs_a_checked_mask_under_the_live_name(lab: LabControl) ->
         "-o", masks / f"{ORIGINAL}_keepout.yaml",
     )  # fmt: skip
     assert made.code == 0, made.err
+    # 12.3: a spec that leaves maps.live to the model's default (room_live) works like one that spells it
+    spec = yaml.safe_load(Path(lab.lab.robot("robot1").spec).read_text(encoding="utf-8"))
+    del spec["maps"]["live"]
+    no_live = lab.work / "robot1-no-live.yaml"
+    no_live.write_text(yaml.safe_dump(spec, sort_keys=False), encoding="utf-8")
+    assert run_cli("validate", no_live).code == 0
     r = lab.play(
-        "keepout.yml", limit="robot1", extra={"mapkeeper_maps_keepout_mask": str(masks / f"{ORIGINAL}_keepout.yaml")}
+        "keepout.yml",
+        limit="robot1",
+        extra={"mapkeeper_maps_keepout_mask": str(masks / f"{ORIGINAL}_keepout.yaml"), "mapkeeper_spec": str(no_live)},
     )
     assert r.rc == 0, r.out[-4000:]
     installed = lab.out("robot1", "cat /home/lab1/maps/room_live_keepout.yaml")
@@ -157,15 +226,57 @@ def test_keepout_installs_a_checked_mask_under_the_live_name(lab: LabControl) ->
     assert lab.out("robot1", "ls -A /home/lab1/.cache/mapkeeper") == ""
 
 
+def test_a_package_that_does_not_install_a_launch_path_fails_naming_it(lab: LabControl) -> None:
+    setup_py = f"{_package(5)}/setup.py"
+    own = lab.out("robot5", f"cat {setup_py}")
+    # the seed's setup.py (chapter 11) installs launch/*.launch.py and config/slam.yaml only
+    explicit = own.replace("glob('config/*.yaml')", "['config/slam.yaml']")
+    assert explicit != own
+    lab.out("robot5", f"cat > {setup_py} <<'EOF'\n{explicit}\nEOF")
+    r = lab.play("deploy.yml", limit="robot5")
+    keepout = f"/home/lab5/ros2_ws/install/{PACKAGE}/share/{PACKAGE}/config/keepout.yaml"
+    assert r.rc != 0 and r.failed("robot5") == 1, r.out[-4000:]
+    assert f"the launch files open {keepout}, which is not there" in r.out
+    assert lab.out("robot5", f"systemctl is-active {SERVICES[1]} || true") != "active", "navigation started anyway"
+    pending = lab.out("robot5", f"cat {ON_ROBOT['restart_pending']}").split()
+    assert sorted(pending) == sorted(f"{s}.service" for s in SERVICES), "the restarts due are remembered"
+
+    lab.out("robot5", f"cat > {setup_py} <<'EOF'\n{own}\nEOF")
+    # the rendered files are on the robot already; the missing path alone makes the next deploy rebuild
+    fixed = lab.play("deploy.yml", limit="robot5")
+    assert fixed.rc == 0, fixed.out[-4000:]
+    _assert_launch_paths_present(lab, "robot5")
+    _units_active(lab, "robot5")
+    lab.out("robot5", f"test ! -e {ON_ROBOT['restart_pending']}")
+
+
 def test_fleet_of_five_with_forks_5(lab: LabControl) -> None:
     r = lab.play("deploy.yml", "--forks", "5")
     assert r.rc == 0, r.out[-6000:]
     hosts = [f"robot{i + 1}" for i in range(ROBOTS)]
     assert sorted(r.recap) == hosts
-    for host in hosts:
+    for n, host in enumerate(hosts, start=1):
         assert r.failed(host) == 0
         _units_active(lab, host)
-    assert r.changed("robot1") == 0  # already deployed: the fleet run leaves it alone
+        _assert_launch_paths_present(lab, host)
+        if host not in {"robot1", "robot5"}:  # deployed here for the first time
+            _assert_hand_written_files_kept(lab, host, n, r.out)
+    assert r.changed("robot1") == 0 and r.changed("robot5") == 0  # already deployed: left alone
+
+
+def test_check_diff_over_the_fleet_reports_the_one_hand_edited_robot(lab: LabControl) -> None:
+    nav = f"{_package(3)}/launch/nav.launch.py"
+    lab.out("robot3", f"sed -i 's/output=.screen./output=\"log\"/' {nav}")
+    edited = lab.sha256("robot3", nav)
+    r = lab.play("deploy.yml", "--forks", "5", check=True)
+    assert r.rc == 0, r.out[-4000:]
+    assert r.changed("robot3") > 0
+    assert {h: r.changed(h) for h in r.recap if h != "robot3"} == {h: 0 for h in r.recap if h != "robot3"}
+    assert f"--- before: {nav}" in r.out and '-            output="log",' in r.out
+    assert r.out.count("--- before: ") == 1, "a diff for another file or robot"
+    assert lab.sha256("robot3", nav) == edited
+    fix = lab.play("deploy.yml", limit="robot3")
+    assert fix.rc == 0 and fix.changed("robot3") > 0, fix.out[-4000:]
 
 
 @pytest.fixture(scope="module")
