@@ -145,7 +145,7 @@ def resolved_spec(loaded: LoadedSpec, ctx: Mapping[str, Any], files: Mapping[str
             "package_dir": f"{robot.workspace}/src/{robot.package}",
             "share_dir": _share_dir(robot.workspace, robot.package),
         },
-        "names": {"keepout_mask": PurePosixPath(paths["keepout_mask"]).name},
+        "names": dict(ctx["names"]),  # the map folder's names, from their owner (mapkeeper.mapfolder)
         "install": install_plan(ctx, files),
         "launch_opens": launch_opens(ctx),
     }

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mapkeeper.commands._common import add_json, emit_json
+
 if TYPE_CHECKING:
     from mapkeeper.schema import LoadedSpec
 
@@ -28,7 +30,7 @@ def _validate(args: argparse.Namespace) -> int:
 
     loaded = _load(args.spec, quiet=args.json)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "spec": str(loaded.path),
                 "sha256": loaded.sha256,
@@ -51,7 +53,7 @@ def _render(args: argparse.Namespace) -> int:
     if args.json:
         import hashlib
 
-        printer.emit_json(
+        emit_json(
             {
                 "spec": str(loaded.path),
                 "sha256": loaded.sha256,
@@ -73,11 +75,11 @@ def _diff(args: argparse.Namespace) -> int:
     from mapkeeper.render import diff_tree, render
 
     if not Path(args.dir).is_dir():
-        raise UsageError(f"{args.dir}: not a directory (give the folder `mapkeeper render --out` wrote)")
+        raise UsageError("not a directory (give the folder `mapkeeper render --out` wrote)", path=args.dir)
     loaded = _load(args.spec, quiet=args.json)
     drift = diff_tree(render(loaded), Path(args.dir))
     if args.json:
-        printer.emit_json(drift.to_json())
+        emit_json(drift.to_json())
     else:
         for entry in drift.changed:
             printer.line(entry.diff.rstrip("\n"))
@@ -97,23 +99,60 @@ def _import(args: argparse.Namespace) -> int:
     import yaml
 
     from mapkeeper import printer
+    from mapkeeper.errors import UsageError
+    from mapkeeper.schema.slam import DERIVED
     from mapkeeper.schema.slam_import import import_slam_yaml
 
-    result = import_slam_yaml(args.slam_yaml, version=args.version)
+    launch_vars: dict[str, str] = {}
+    for item in args.var:
+        name, eq, value = item.partition("=")
+        if not eq or not name:
+            raise UsageError(f"--var {item!r}: give NAME=VALUE (e.g. --var namespace=robot1)")
+        launch_vars[name] = value
+    src = args.slam_yaml
+    result = import_slam_yaml(src, version=args.version, node=args.node, launch_vars=launch_vars)
     if args.json:
-        printer.emit_json(result.to_json())
-        return 0
-    for item in result.unknown:
-        where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
-        printer.warn(f"{where}: {item['name']}: unknown key, not imported: {item['message']}")
-    for item in result.invalid:
-        where = f"{args.slam_yaml}:{item['line']}" if item["line"] else str(args.slam_yaml)
-        printer.warn(f"{where}: {item['name']}: not imported: {item['message']}")
-    for item in result.missing:
-        printer.warn(f"{args.slam_yaml}: {item['name']}: {item['message']}")
-    lines = [f"# imported from {args.slam_yaml} against the stock slam_toolbox {result.version} set"]
-    lines.extend(f"# {hint}" for hint in result.derived_hints())
-    text = yaml.safe_dump(result.spec_section(), sort_keys=False, default_flow_style=False, allow_unicode=True)
+        emit_json(result.to_json())
+        return 0 if result.ok else 2
+
+    def at(line: int | None) -> str:
+        return f"{src}:{line}" if line else str(src)
+
+    for note in result.notes:
+        printer.warn(f"{at(note['line'])}: {note['message']}")
+    for item in result.routed:
+        if item["to"] not in DERIVED.values():
+            printer.warn(f"{at(item['line'])}: {item['name']} -> {item['to']}: {item['message']}")
+    for item in result.dropped:
+        printer.warn(f"{at(item['line'])}: {item['name']}: not imported: {item['message']}")
+    summary = result.not_set_summary()
+    if summary is not None:
+        printer.warn(f"{src}: {summary}")
+        for m in result.not_set:
+            if m["imported"]:
+                printer.warn(f"  {m['name']}: {m['message']}")
+    if not result.ok:
+        for e in result.errors:
+            printer.error(f"{at(e['line'])}: {e['field']}: {e['message']}")
+        printer.error(f"{src}: {len(result.errors)} value(s) the node would refuse or ignore: nothing imported")
+        return 2
+    blocks = ", ".join(f"{b['name']} (line {b['lines'][0]})" for b in result.blocks)
+    lines = [
+        f"# imported from {src} for node {result.node} (blocks: {blocks}) against the stock slam_toolbox "
+        f"{result.version} set",
+        "# merge frames and lidar into the spec; replace its slam.overrides and slam.kept_map_parameters",
+    ]
+    derived = [f"{i['name']} -> {i['to']}" for i in result.routed if i["to"] in DERIVED.values()]
+    if derived:
+        lines.append(f"# derived from frames/lidar: {', '.join(derived)}")
+    if "range_max" in result.lidar:
+        lines.append(
+            "# lidar.range_max is what the file's max_laser_range needs; if the lidar reaches less, lower it and keep "
+            "max_laser_range as an override (at most 1 m / 25% above it)"
+        )
+    text = yaml.safe_dump(
+        result.fragment(), sort_keys=False, default_flow_style=False, allow_unicode=True, width=10_000
+    )
     printer.line("\n".join(lines))
     printer.line(text.rstrip("\n"))
     return 0
@@ -121,11 +160,13 @@ def _import(args: argparse.Namespace) -> int:
 
 def _schema(args: argparse.Namespace) -> int:
     from mapkeeper import printer
-    from mapkeeper.errors import CheckFailed
-    from mapkeeper.fsutil import atomic_write_text
+    from mapkeeper.errors import CheckFailed, UsageError
+    from mapkeeper.fsutil import atomic_write_text, make_parent_folders
     from mapkeeper.schema.jsonschema import SCHEMA_PATH, schema_text
 
     target = Path(args.out) if args.out else SCHEMA_PATH
+    if target.is_dir():
+        raise UsageError(f"{target}: is a directory: --out names the schema file to write (e.g. robot.schema.json)")
     text = schema_text()
     if args.check:
         current = target.read_text(encoding="utf-8") if target.exists() else ""
@@ -133,6 +174,7 @@ def _schema(args: argparse.Namespace) -> int:
             raise CheckFailed(f"{target} is stale: run `mapkeeper schema`")
         printer.line(f"{target}: up to date")
         return 0
+    make_parent_folders(target)  # the CLI's output-path rule (fsutil)
     atomic_write_text(target, text)
     printer.line(f"wrote {target}")
     return 0
@@ -147,7 +189,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "(rules the spec breaks on purpose) go to stderr. Exit 0 valid, 2 invalid.",
     )
     p.add_argument("spec", type=Path, help="robot spec YAML (e.g. specs/rosorin.yaml)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_validate)
 
     p = sub.add_parser(
@@ -159,7 +201,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("spec", type=Path, help="robot spec YAML")
     p.add_argument("--out", type=Path, required=True, help="output folder (created when missing)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout (path -> sha256)")
+    add_json(p, "print one JSON document on stdout (path -> sha256)")
     p.set_defaults(handler=_render)
 
     p = sub.add_parser(
@@ -171,20 +213,35 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("spec", type=Path, help="robot spec YAML")
     p.add_argument("dir", type=Path, help="folder with rendered files (layout of `mapkeeper render --out`)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    add_json(p)
     p.set_defaults(handler=_diff)
 
     p = sub.add_parser(
         "import",
-        help="turn an existing slam.yaml into spec overrides against the stock parameter set",
-        description="Read a robot's slam.yaml and print the spec's slam section: every parameter that "
-        "differs from the stock mapper_params_online_async.yaml becomes an override (reason from the "
-        "line's comment). Unknown keys, wrongly typed values and stock parameters the file lacks are "
-        "reported on stderr (or in --json).",
+        help="turn an existing slam_toolbox parameter file into a spec fragment that validates",
+        description="Read a robot's slam_toolbox parameter file as the node reads it (rcl's parser, rclcpp's "
+        "node-name matching: slam_toolbox:, /**:, /**: -> slam_toolbox:, namespaces, $(var ...)) and print the "
+        "spec fragment that renders the same parameters: frames and lidar for the derived parameters, "
+        "slam.overrides for values that differ from the stock mapper_params_online_async.yaml (reason from "
+        "the line's comment), kept_map_parameters and start_order for the start settings. What is not "
+        "imported, and what the file leaves at code defaults, is reported on stderr (or in --json). Exit 2 "
+        "when the node would refuse a value or a parameter is unknown.",
     )
-    p.add_argument("slam_yaml", type=Path, help="the robot's slam.yaml")
+    p.add_argument("slam_yaml", type=Path, help="the robot's slam_toolbox parameter file")
     p.add_argument("--version", default="2.6.10", choices=["2.6.10"], help="slam_toolbox release (default 2.6.10)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument(
+        "--node",
+        default="/slam_toolbox",
+        help="fully qualified name of the node the file configured (default /slam_toolbox, as mapkeeper launches it)",
+    )
+    p.add_argument(
+        "--var",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="value of a launch argument used as $(var NAME) in the file (default: empty)",
+    )
+    add_json(p)
     p.set_defaults(handler=_import)
 
     p = sub.add_parser(

@@ -4,27 +4,38 @@ Every model forbids unknown keys (a typo must not silently fall back to a
 default on a robot). Cross-field rules are small ``_check_*`` validators whose
 messages say why the rule exists, usually a trap from the seed's field report
 or from FIELD_NOTES.md. Rules that the seed's own robot breaks on purpose are
-warnings, collected through the validation context (see :mod:`.loader`).
+warnings. The slam section's rules need the slam_toolbox table: the loader applies
+them after these models validate (:mod:`.resolve`) and hands the resolved parameter
+set to the spec, which carries it as :attr:`RobotSpec.resolved_slam`.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from mapkeeper.schema._types import (
     AbsPath,
     Bytes,
     FrameId,
+    HostName,
     Meters,
     MetersPositive,
+    PackageName,
+    ParamName,
     Ratio,
     SafeName,
     Seconds,
+    StrictChoice,
+    Text,
     TopicName,
     UnitName,
+    WatchdogSeconds,
+    refuse_control,
 )
+from mapkeeper.schema.slam import ResolvedSlam
 
 __all__ = [
     "Frames",
@@ -38,53 +49,33 @@ __all__ = [
     "ParamValue",
     "RobotInfo",
     "RobotSpec",
-    "RuleErrors",
     "SaveAfterDrive",
     "Services",
     "Slam",
     "SlamOverride",
     "Topics",
-    "add_warning",
 ]
 
-ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
+ParamValue = bool | int | float | Text | list[float] | list[int] | list[Text]
 """A value a ROS parameter may take in YAML (checked against the declared type by the slam table)."""
 
 
-def add_warning(info: ValidationInfo, field: str, message: str) -> None:
-    """Record a non-fatal finding; the loader turns it into ``file:line: field: message``."""
-    ctx = info.context
-    if isinstance(ctx, dict) and isinstance(ctx.get("warnings"), list):
-        ctx["warnings"].append((field, message))
-
-
-class RuleErrors(ValueError):
-    """Errors found by a cross-section rule, each with its own dotted field (the loader gives each its line)."""
-
-    def __init__(self, items: list[tuple[str, str]]) -> None:
-        self.items = items
-        super().__init__("; ".join(f"{f}: {m}" for f, m in items))
-
-
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True, defer_build=True)
+    # strict: no coercion between YAML's types (`history: true` is not 1, `enabled: 1` not true, "10" not 10);
+    # an integer still counts where a float is expected.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, validate_default=True, defer_build=True)
 
 
 class RobotInfo(_Model):
     """Who the robot is and where its generated files live on it."""
 
     name: SafeName = Field(description="robot name; used in comments, unit descriptions and file names")
-    host: str = Field(
-        min_length=1,
-        pattern=r"^[A-Za-z0-9][A-Za-z0-9.-]*$",
-        description="inventory host name (Ansible inventory_hostname)",
-    )
+    host: HostName = Field(description="inventory host name (Ansible inventory_hostname)")
     user: SafeName = Field(description="Linux user that runs ROS on the robot")
     home: AbsPath = Field(description="that user's home directory")
     ros_distro: Literal["humble"] = Field("humble", description="ROS 2 distribution on the robot")
     workspace: AbsPath = Field(description="colcon workspace that holds the generated package files")
-    package: str = Field(
-        pattern=r"^[a-z][a-z0-9_]*$",
+    package: PackageName = Field(
         description="ROS package (in the workspace) that installs config/ and launch/ (REP 144 name)",
     )
 
@@ -92,7 +83,7 @@ class RobotInfo(_Model):
 class Lidar(_Model):
     """The lidar as the hardware and its reader really behave."""
 
-    model: str = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
+    model: Text = Field(min_length=1, description="lidar model, for comments (e.g. COIN-D6)")
     scan_topic: TopicName = Field("/scan", description="LaserScan topic slam_toolbox subscribes to")
     range_min: Meters = Field(
         ge=0, description="the reader's range_min: readings nearer are the robot's own body (self-returns)"
@@ -129,7 +120,7 @@ class SlamOverride(_Model):
     value: ParamValue | None = Field(
         None, description="new value; omit for a derived parameter to keep the derived value and add a reason"
     )
-    reason: str = Field(min_length=1, pattern=r"^[^\n#]*$", description="why (written as `# <robot>: <reason>`)")
+    reason: Text = Field(min_length=1, pattern=r"^[^#]*$", description="why (written as `# <robot>: <reason>`)")
 
     @field_validator("value", mode="before")
     @classmethod
@@ -139,6 +130,10 @@ class SlamOverride(_Model):
             raise ValueError(f"{v!r}: a parameter list holds numbers or strings only")
         if isinstance(v, dict):
             raise ValueError("a slam_toolbox parameter value is a scalar or a list, not a mapping")
+        # checked here once: inside the union every member would report its own mismatch
+        for s in v if isinstance(v, list) else [v]:
+            if isinstance(s, str):
+                refuse_control(s)
         return v
 
 
@@ -158,10 +153,10 @@ class Slam(_Model):
         "graph at the start pose. seed: map_file_name + map_start_pose at launch (the first scan becomes a "
         "permanent node before any supervisor call)",
     )
-    overrides: dict[str, SlamOverride] = Field(
+    overrides: dict[ParamName, SlamOverride] = Field(
         default_factory=dict, description="parameters changed against the stock set, each with a reason"
     )
-    kept_map_parameters: dict[str, SlamOverride] = Field(
+    kept_map_parameters: dict[ParamName, SlamOverride] = Field(
         default_factory=dict,
         description="extra parameters passed only to the kept-map node in the navigation launch",
     )
@@ -199,7 +194,7 @@ class KeepoutMaskYaml(_Model):
     """Values written into the mask's map_server YAML."""
 
     mode: Literal["scale", "trinary", "raw"] = Field("scale", description="map_server mode of the mask")
-    negate: Literal[0, 1] = Field(0, description="0: black = occupied = keepout")
+    negate: Annotated[Literal[0, 1], StrictChoice] = Field(0, description="0: black = occupied = keepout")
     occupied_thresh: Ratio = Field(0.65)
     free_thresh: Ratio = Field(0.25)
 
@@ -217,13 +212,16 @@ class Keepout(_Model):
     """The room's keepout mask: how it is made and where Nav2 applies it."""
 
     enabled: bool = Field(True, description="serve the mask and add the filter when the mask file exists")
-    home: tuple[Meters, Meters] = Field(description="flood-fill seed point in the map frame (home)")
+    # strict=False only so that a YAML list becomes the tuple; the two numbers stay strict (Meters)
+    home: tuple[Meters, Meters] = Field(strict=False, description="flood-fill seed point in the map frame (home)")
     free_rule: Literal["pixel", "nav2"] = Field(
         "pixel",
         description="pixel: image value >= free_min is free (the seed); nav2: free under the map's YAML",
     )
     free_min: int = Field(250, ge=1, le=255, description="pixel value from which a cell counts as free")
-    connectivity: Literal[4, 8] = Field(4, description="flood-fill neighbourhood (the seed used 4)")
+    connectivity: Annotated[Literal[4, 8], StrictChoice] = Field(
+        4, description="flood-fill neighbourhood (the seed used 4)"
+    )
     mask: KeepoutMaskYaml = Field(default_factory=KeepoutMaskYaml)
     costmaps: list[Literal["global_costmap", "local_costmap"]] = Field(
         default_factory=lambda: list[Literal["global_costmap", "local_costmap"]](["global_costmap"]),
@@ -319,7 +317,7 @@ class Services(_Model):
     navigation: UnitName = Field(description="always-on navigation (slam_toolbox on the kept graph + Nav2)")
     exploration: UnitName = Field(description="exploration / remap runs")
     supervisor: UnitName = Field(description="mapkeeper supervise")
-    watchdog_s: Seconds = Field(30.0, description="WatchdogSec of the supervisor unit")
+    watchdog_s: WatchdogSeconds = Field(30.0, description="WatchdogSec of the supervisor unit")
     supervisor_backend: Literal["ros2", "sim"] = Field(
         "ros2",
         description="ros2: talk to slam_toolbox over rclpy (robots); sim: the slam_toolbox 2.6.10 simulator "
@@ -349,7 +347,7 @@ class Topics(_Model):
 class RobotSpec(_Model):
     """One robot: the single source of truth for every file mapkeeper renders and every rule it enforces."""
 
-    spec_version: Literal[1] = Field(1, description="version of this spec format")
+    spec_version: Annotated[Literal[1], StrictChoice] = Field(1, description="version of this spec format")
     robot: RobotInfo
     lidar: Lidar
     frames: Frames
@@ -367,14 +365,30 @@ class RobotSpec(_Model):
             raise ValueError("a robot spec is a YAML mapping with robot, lidar, frames, slam, maps, ... sections")
         return data
 
-    @model_validator(mode="after")
-    def _check_slam(self, info: ValidationInfo) -> RobotSpec:
-        from mapkeeper.schema.slam import resolve_slam
+    _slam: ResolvedSlam | None = PrivateAttr(default=None)
 
-        resolved = resolve_slam(self)
-        for f in resolved.findings:
-            if f.warning:
-                add_warning(info, f.field, f.message)
-        if resolved.errors:
-            raise RuleErrors([(f.field, f.message) for f in resolved.errors])
-        return self
+    @property
+    def resolved_slam(self) -> ResolvedSlam:
+        """The slam_toolbox parameter set of this robot, resolved once by the loader (stock values, values
+        derived from frames/lidar, overrides): what slam.yaml says and the nodes run with."""
+        if self._slam is None:
+            raise RuntimeError("this RobotSpec was not loaded through mapkeeper.schema.load_spec/parse_spec")
+        return self._slam
+
+    def with_resolved_slam(self, resolved: ResolvedSlam) -> RobotSpec:
+        """This spec carrying ``resolved`` (the loader's last step)."""
+        copy = super().model_copy()
+        copy._slam = resolved
+        return copy
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> RobotSpec:
+        """A copy; one that changes a section the slam parameters derive from no longer carries them
+        (a stale parameter set would be worse than none: load the changed spec instead)."""
+        copy = super().model_copy(update=update, deep=deep)
+        if update and _SLAM_INPUTS & set(update):
+            copy._slam = None
+        return copy
+
+
+_SLAM_INPUTS = frozenset({"robot", "lidar", "frames", "slam"})
+"""The sections :func:`mapkeeper.schema.resolve.resolve_slam` reads."""

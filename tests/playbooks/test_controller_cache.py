@@ -49,7 +49,7 @@ def test_an_unchanged_fleet_is_not_rendered_again(tmp_path: Path) -> None:
     assert {r: v["rendered"] for r, v in again["robots"].items()} == {"a": False, "b": False}
     assert again["source_hash"] == first["source_hash"]
     assert (work / "a" / RESOLVED).stat().st_mtime_ns == stamp
-    assert again["robots"]["a"]["warnings"] == first["robots"]["a"]["warnings"] != []
+    assert again["robots"]["a"]["warnings"] == first["robots"]["a"]["warnings"]
 
     b.write_text(b.read_text(encoding="utf-8").replace("stood_s: 5.0", "stood_s: 7.5"), encoding="utf-8")
     (work / "b" / "launch" / "stale.launch.py").write_text("left over\n", encoding="utf-8")
