@@ -118,7 +118,7 @@ def _load() -> str:
 def measure(size: int, runs: int, work: Path, profile_dir: Path | None) -> dict[str, Any]:
     """Boot ``size`` fresh robots; time the first deploy, then no-op and baseline runs interleaved."""
     deploy = PLAYBOOKS / "deploy.yml"
-    with robotlab.running(size) as lab:
+    with robotlab.running(size, wait_s=3600.0) as lab:
         shutil.rmtree(RENDER_CACHE, ignore_errors=True)
         prof = (profile_dir or work) / f"first-{size}.json"
         first = _play(lab, deploy, size, prof)
@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"before: {_load()}")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        with robotlab.running(1) as lab:  # warm the controller's wheelhouse; not timed
+        with robotlab.running(1, wait_s=3600.0) as lab:  # warm the controller's wheelhouse; not timed
             _play(lab, PLAYBOOKS / "deploy.yml", 1, None)
         results = [measure(n, args.runs, work, args.profile) for n in sizes]
     print(f"after: {_load()}")

@@ -848,9 +848,10 @@ def leftovers() -> list[str]:
 
 
 @contextlib.contextmanager
-def running(count: int, **kw: Any) -> Iterator[Lab]:
-    """A booted lab for the duration of a ``with`` block, held exclusively; always torn down."""
-    with exclusive():
+def running(count: int, *, wait_s: float = 0.0, **kw: Any) -> Iterator[Lab]:
+    """A booted lab for the duration of a ``with`` block, held exclusively (waiting up to ``wait_s`` for
+    another run to finish); always torn down."""
+    with exclusive(wait_s=wait_s):
         try:
             yield boot(count, **kw)
         finally:
@@ -858,19 +859,29 @@ def running(count: int, **kw: Any) -> Iterator[Lab]:
 
 
 @contextlib.contextmanager
-def exclusive(lock_path: Path | None = None) -> Iterator[None]:
+def exclusive(lock_path: Path | None = None, *, wait_s: float = 0.0) -> Iterator[None]:
     """Hold the lab for this process: boot() tears down whatever lab it finds (crash recovery), so a
     second run started beside a live one (a benchmark during the e2e tests) would destroy that one's
-    robots. A second holder is refused with the first one's pid instead."""
+    robots. A second holder waits up to ``wait_s`` (saying for whom), then is refused with the first
+    one's pid."""
     path = lock_path or LOCK_PATH
     path.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
-            raise LabError(f"the robot lab is in use by {holder} ({path}); wait for it to finish") from None
+        deadline = time.monotonic() + wait_s
+        told = False
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+                if time.monotonic() >= deadline:
+                    raise LabError(f"the robot lab is in use by {holder} ({path}); wait for it to finish") from None
+                if not told:
+                    _log(f"waiting up to {wait_s:.0f} s for the lab, in use by {holder}")
+                    told = True
+                time.sleep(2.0)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()}: {' '.join(sys.argv)[:150]}\n".encode(), 0)
         yield

@@ -25,6 +25,7 @@ from scripts.lab import robotlab
 from tests.helpers import REPO, need, need_root, need_tool
 
 ROBOTS = 5
+LAB_WAIT_S = 3600.0  # the lab is one machine-wide resource: wait for another run to finish
 PLAYBOOKS = REPO / "playbooks"
 
 
@@ -149,7 +150,7 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabControl]:
     need(shutil.which("ansible-playbook", path=str(Path(sys.executable).parent)) is not None, "needs ansible-core")
     with contextlib.ExitStack() as held:
         try:
-            held.enter_context(robotlab.exclusive())
+            held.enter_context(robotlab.exclusive(wait_s=LAB_WAIT_S))
         except robotlab.LabError as exc:
             pytest.fail(str(exc))
         try:
