@@ -904,7 +904,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sh = sub.add_parser("ssh", help="ssh to a booted robot through the hub namespace")
     sh.add_argument("name")
     sh.add_argument("command", nargs="*")
-    sub.add_parser("down", help="tear down (idempotent; cleans a crashed lab by the mklab prefix)")
+    down = sub.add_parser("down", help="tear down (idempotent; cleans a crashed lab by the mklab prefix)")
+    for sp in (up, down):
+        sp.add_argument("--wait", type=float, default=0.0, help="seconds to wait for a lab in use by another run")
     sub.add_parser("leftovers", help="list what a lab left behind; exit 1 if anything")
     px = sub.add_parser("proxy", help="(ssh ProxyCommand) relay stdin/stdout to HOST PORT")
     px.add_argument("host")
@@ -921,7 +923,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             shutil.rmtree(dest)
             print(f"root tree {'built and ' if built else ''}restored in {took:.1f} s ({size} MB)")
         elif args.cmd == "up":
-            with exclusive():
+            with exclusive(wait_s=args.wait):
                 lab = boot(args.robots, packages=[*PACKAGES, *args.package])
             print(f"{len(lab.robots)} robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
             for r in lab.robots:
@@ -933,7 +935,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             cmd = [*_ssh_base(Path(lab.dir)), f"{r.user}@{r.address}", *args.command]
             return subprocess.call(cmd)
         elif args.cmd == "down":
-            with exclusive():
+            with exclusive(wait_s=args.wait):
                 print(json.dumps(teardown()))
             rest = leftovers()
             if rest:

@@ -30,11 +30,12 @@ PLAYBOOKS = REPO / "playbooks"
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark every test of this folder ``e2e``."""
+    """Mark every test of this folder ``e2e``; its time limit covers waiting for the lab."""
     here = Path(__file__).parent
     for item in items:
         if Path(str(item.fspath)).is_relative_to(here):
             item.add_marker(pytest.mark.e2e)
+            item.add_marker(pytest.mark.timeout(LAB_WAIT_S + 900))
 
 
 @dataclass

@@ -19,7 +19,7 @@ LAB = [sys.executable, str(REPO / "scripts" / "lab" / "robotlab.py")]
 
 
 def _lab(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*LAB, *args], capture_output=True, text=True, timeout=600, check=False)
+    return subprocess.run([*LAB, *args], capture_output=True, text=True, timeout=4200, check=False)
 
 
 @pytest.fixture
@@ -31,7 +31,7 @@ def root_and_nspawn() -> None:
 
 @pytest.mark.usefixtures("root_and_nspawn")
 def test_a_lab_left_running_is_removed_by_down_and_down_is_idempotent() -> None:
-    up = _lab("up", "--robots", "2")  # the process exits with the robots running: what a crash leaves
+    up = _lab("up", "--robots", "2", "--wait", "3600")  # exits with the robots running: what a crash leaves
     assert up.returncode == 0, up.stderr
     lab = robotlab.load_lab()
     for robot in lab.robots:
