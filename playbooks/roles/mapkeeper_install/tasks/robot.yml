@@ -57,15 +57,26 @@
       else "$py" -m ensurepip --default-pip >/dev/null; runpip="-m pip"
       fi
       pip() { "$py" $runpip "$@" --no-index --disable-pip-version-check --find-links . --find-links {{ key }}; }
+      shopt -s nullglob
+      deps=({{ key }}/*.whl)
       had=$("$py" -c 'import importlib.metadata as m; print(m.version("mapkeeper"))' 2>/dev/null || true)
-      pip install {{ wheel }}
-      # a mapkeeper of the same version number but other bytes counts as satisfied: put this one in place
-      [ -z "$had" ] || pip install --no-deps --force-reinstall {{ wheel }}
+      # --no-deps: the wheelhouse is the closure the controller resolved for this platform and these distro
+      # versions, so pip's resolver has nothing left to decide
+      if [ -z "$had" ]; then
+        pip install --no-deps {{ wheel }} "${deps[@]}"
+      else
+        {% if old_key != mapkeeper_install_platform.key %}
+        [ -z "${deps[*]:-}" ] || pip install --no-deps "${deps[@]}"
+        {% endif %}
+        # the same version number with other bytes counts as installed: put this wheel in place
+        pip install --no-deps --force-reinstall {{ wheel }}
+      fi
       printf '%s\n' {{ mapkeeper_install_stamp | quote }} > {{ mapkeeper_on_robot.install_stamp | quote }}
       {% endif %}
     executable: /bin/bash
   vars:
     key: "{{ mapkeeper_install_platform.key | quote }}"
+    old_key: "{{ (mapkeeper_install_probe.read[mapkeeper_on_robot.install_stamp] | default('', true)).split()[1:] | join(' ') }}"
     wheel: "{{ mapkeeper_install_wheel.wheel | basename | quote }}"
   become: true
   when: mapkeeper_install_copy_deps or not mapkeeper_install_unpacked or not mapkeeper_install_venv or mapkeeper_install_needed
