@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import tarfile
 from pathlib import Path
 
@@ -214,10 +215,12 @@ def test_keepout_installs_a_checked_mask_under_the_live_name(lab: LabControl) ->
     assert '"map_identity": "' in ident
     image = lab.sha256("robot1", "/home/lab1/maps/room_live_keepout.pgm")
 
-    # A mask made for another grid (twice the cell size) fails the check and is not installed.
+    # A mask placed 20 m away leaves every free cell unconstrained: it fails the check and is not installed.
     wrong = masks / "wrong" / f"{ORIGINAL}_keepout.yaml"
     wrong.parent.mkdir()
-    wrong.write_text(installed.replace("room_live_keepout.pgm", f"{ORIGINAL}_keepout.pgm").replace("0.05", "0.1"))
+    elsewhere = re.sub(r"(?m)^origin:.*$", "origin: [20.0, 20.0, 0]", installed)
+    assert elsewhere != installed
+    wrong.write_text(elsewhere.replace("room_live_keepout.pgm", f"{ORIGINAL}_keepout.pgm"))
     (wrong.parent / f"{ORIGINAL}_keepout.pgm").write_bytes((masks / f"{ORIGINAL}_keepout.pgm").read_bytes())
     bad = lab.play("keepout.yml", limit="robot1", extra={"mapkeeper_maps_keepout_mask": str(wrong)})
     assert bad.rc != 0 and "Check the mask against the robot's current map" in bad.out
