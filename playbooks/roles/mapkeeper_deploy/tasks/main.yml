@@ -85,7 +85,7 @@
     mapkeeper_deploy_start: "{{ mapkeeper_deploy_started | reject('in', running) | list }}"
     # the restarts due are written with the files: a run that fails before them leaves them to the next
     mapkeeper_deploy_pending: >-
-      {{ [{'dest': mapkeeper_on_robot.restart_pending, 'content': due | join('\n') ~ '\n', 'owner': 'root',
+      {{ [{'dest': mapkeeper_on_robot.restart_pending, 'content': due | join(' '), 'owner': 'root',
            'group': 'root', 'mode': '0644'}] if (due and due != pending and not ansible_check_mode) else [] }}
 
 - name: Install the files that differ, in one call (the robot's own files are backed up first)
