@@ -15,22 +15,33 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import io
 import json
+import lzma
 import os
 import secrets
 import shutil
 import tarfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import check_output_path, fsync_dir, make_parent_folders, replace_atomically
-from mapkeeper.mapfolder import HISTORY
-from mapkeeper.store._fs import hash_file, os_error_message, utc_now
+from mapkeeper.mapfolder import HISTORY, META
+from mapkeeper.store._fs import free_bytes, hash_file, os_error_message, utc_now
 from mapkeeper.store.core import MapStore
-from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
+from mapkeeper.store.version import (
+    MANIFEST,
+    FileEntry,
+    Version,
+    check_name,
+    file_entry,
+    read_manifest,
+    verify_files,
+)
 from mapkeeper.store.writer import StagedFiles, StoreWriter
 
 __all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]
@@ -126,45 +137,80 @@ def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportR
     )
 
 
-def _safe_member(m: tarfile.TarInfo, bundle: Path) -> PurePosixPath:
-    name = PurePosixPath(m.name)
-    if name.is_absolute() or ".." in name.parts or not name.parts:
-        raise StoreError(f"unsafe member {m.name!r} in the bundle", path=bundle)
-    top = name.parts[0]
-    if top not in (HISTORY, EXTRAS, BUNDLE_INDEX):
-        raise StoreError(f"unexpected member {m.name!r}: not a mapkeeper store bundle", path=bundle)
-    if not (m.isfile() or m.isdir() or m.islnk()):
-        raise StoreError(f"member {m.name!r} is neither a file, a folder nor a hard link", path=bundle)
-    return name
+def _member_path(raw: str, bundle: Path, *, file: bool) -> PurePosixPath:
+    """A member name as a path of the bundle's layout; StoreError for anything else.
+
+    Files: the index, ``history/<stamp>/<name>`` and ``extras/<name>``; folders: ``history``,
+    ``history/<stamp>`` and ``extras``. Every part is a plain name (:func:`check_name`).
+    """
+    parts = PurePosixPath(raw).parts
+    try:
+        if raw.startswith("/") or not parts or ".." in parts:
+            raise ValueError("it leaves the bundle")
+        top, rest = parts[0], parts[1:]
+        for i, part in enumerate(rest):
+            if not (top == HISTORY and i == 1 and part == MANIFEST):
+                check_name(part, "stamp" if i == 0 and top == HISTORY else "name")
+        shape = (top, len(rest), file)
+        allowed = {(BUNDLE_INDEX, 0, True), (HISTORY, 0, False), (HISTORY, 1, False), (HISTORY, 2, True)}
+        allowed |= {(EXTRAS, 0, False), (EXTRAS, 1, True)}
+        if shape not in allowed:
+            raise ValueError("not part of a mapkeeper store bundle")
+    except ValueError as exc:
+        raise StoreError(f"unexpected member {raw!r}: {exc}", path=bundle) from None
+    return PurePosixPath(*parts)
 
 
 def _unpack(bundle: Path, dest: Path) -> None:
-    """Extract by hand (regular files, folders, hard links inside the bundle only)."""
+    """Extract by hand: regular files, folders and hard links inside the bundle, each once, nothing else.
+
+    The members' sizes are summed before anything is written: a bundle claiming more than the free space
+    of the maps filesystem is refused whole, instead of filling the disk the supervisor saves to.
+    """
     try:
         with tarfile.open(bundle, "r:*") as tar:
-            for m in tar:
+            members = tar.getmembers()
+            for m in members:
+                if not (m.isfile() or m.isdir() or m.islnk()):
+                    raise StoreError(f"member {m.name!r} is neither a file, a folder nor a hard link", path=bundle)
+                _member_path(m.name, bundle, file=not m.isdir())
+                if m.islnk():
+                    _member_path(m.linkname, bundle, file=True)
+            need = sum(m.size for m in members if m.isfile())
+            if need > free_bytes(dest):
+                raise StoreError(
+                    f"the bundle unpacks to {need} bytes, more than the {free_bytes(dest)} bytes free beside the store",
+                    path=bundle,
+                )
+            for m in members:
                 _unpack_member(tar, m, bundle, dest)
-    except (tarfile.TarError, EOFError) as exc:
+    except (tarfile.TarError, EOFError, zlib.error, lzma.LZMAError) as exc:
+        raise StoreError(f"not a readable tar: {exc}", path=bundle) from None
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
+            raise
         raise StoreError(f"not a readable tar: {exc}", path=bundle) from None
 
 
 def _unpack_member(tar: tarfile.TarFile, m: tarfile.TarInfo, bundle: Path, dest: Path) -> None:
-    rel = _safe_member(m, bundle)
+    rel = _member_path(m.name, bundle, file=not m.isdir())
     target = dest.joinpath(*rel.parts)
     if m.isdir():
         target.mkdir(parents=True, exist_ok=True)
         return
+    if os.path.lexists(target):
+        raise StoreError(f"member {m.name!r} is in the bundle twice", path=bundle)
     target.parent.mkdir(parents=True, exist_ok=True)
     if m.islnk():
-        src = PurePosixPath(m.linkname)
-        if src.is_absolute() or ".." in src.parts:
-            raise StoreError(f"unsafe hard link {m.name!r} -> {m.linkname!r}", path=bundle)
-        target.hardlink_to(dest.joinpath(*src.parts))
+        src = dest.joinpath(*_member_path(m.linkname, bundle, file=True).parts)
+        if not src.is_file() or src.is_symlink():
+            raise StoreError(f"hard link {m.name!r} -> {m.linkname!r}: no such file earlier in the bundle", path=bundle)
+        target.hardlink_to(src)
         return
     fh = tar.extractfile(m)
     if fh is None:
         raise StoreError(f"member {m.name!r} has no data", path=bundle)
-    with fh, target.open("wb") as out:
+    with fh, target.open("xb") as out:
         shutil.copyfileobj(fh, out, 1 << 20)
 
 
@@ -201,33 +247,56 @@ class _Bundle:
     extras: dict[str, FileEntry]
 
 
-def _read_index(bundle: Path, work: Path) -> tuple[str, dict[str, FileEntry]]:
-    """The kept stamp and the extras' entries of the bundle index; StoreError when it is unusable."""
+def _read_index(bundle: Path, work: Path, store: MapStore) -> tuple[str, dict[str, FileEntry]]:
+    """The kept stamp and the extras' entries of the bundle index; StoreError when it is unusable.
+
+    Every name is checked with the manifests' own rule (:func:`check_name`), and an extra must not take
+    a name the store manages or uses itself: extras are written to the top of the maps folder.
+    """
+    reserved = {*store.folder.managed_names, HISTORY, META}
     try:
         index = json.loads((work / BUNDLE_INDEX).read_text(encoding="utf-8"))
+        if not isinstance(index, dict):
+            raise ValueError(f"the index is {type(index).__name__}, not an object")
         if index.get("format") != BUNDLE_FORMAT:
             raise ValueError(f"format {index.get('format')!r}, expected {BUNDLE_FORMAT!r}")
-        kept_stamp = str(index["kept"])
-        extras = {str(n): FileEntry(str(e["sha256"]), int(e["size"])) for n, e in dict(index["extras"]).items()}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        kept_stamp = check_name(index.get("kept"), "kept")
+        raw = index.get("extras")
+        if not isinstance(raw, dict):
+            raise ValueError(f"extras: {type(raw).__name__} where an object of name -> sha256/size belongs")
+        extras: dict[str, FileEntry] = {}
+        for n, e in raw.items():
+            if check_name(n, "extras name") in reserved:
+                raise ValueError(f"extras name {n!r} is a name the store manages itself")
+            extras[n] = file_entry(e, f"extras.{n}")
+    except (OSError, ValueError, RecursionError) as exc:
         raise StoreError(f"bundle index {BUNDLE_INDEX} missing or wrong: {exc}", path=bundle) from None
     return kept_stamp, extras
 
 
-def _checked(bundle: Path, work: Path) -> _Bundle:
-    """Phase 1: check everything in the unpacked bundle, touch nothing; StoreError listing the problems."""
-    kept_stamp, extras = _read_index(bundle, work)
+def _checked(bundle: Path, work: Path, store: MapStore) -> _Bundle:
+    """Phase 1: check everything in the unpacked bundle, touch nothing; StoreError listing the problems.
+
+    Each version folder's manifest must carry the folder's stamp and plain file names of its own folder
+    (:func:`read_manifest`), and every file the bundle holds must be one its manifest or index lists.
+    """
+    kept_stamp, extras = _read_index(bundle, work, store)
     versions: list[Version] = []
     problems: list[str] = []
     hist = work / HISTORY
     for d in sorted(hist.iterdir()) if hist.is_dir() else []:
         try:
+            if not d.is_dir() or d.is_symlink():
+                raise StoreError(f"{d.name} is not a version folder", path=d)
             v = read_manifest(d)
         except StoreError as exc:
             problems.append(f"{HISTORY}/{d.name}: unreadable: {exc.message}")
             continue
         problems.extend(p.format() for p in verify_files(v, where=f"{HISTORY}/{d.name}"))
         versions.append(v)
+    listed = set(extras)
+    on_disk = {p.name for p in (work / EXTRAS).iterdir()} if (work / EXTRAS).is_dir() else set()
+    problems.extend(f"{EXTRAS}/{n}: not listed in the bundle index" for n in sorted(on_disk - listed))
     for name, entry in extras.items():
         p = work / EXTRAS / name
         if not p.is_file():
@@ -286,7 +355,7 @@ def _add_version(store: MapStore, v: Version, d: Path, stamp: str, bundle: Path)
 
 def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: bool) -> ImportResult:
     _unpack(bundle, work)
-    b = _checked(bundle, work)
+    b = _checked(bundle, work, store)
     current = store.kept_version()
     if current is not None and not replace:
         raise StoreError(
@@ -296,6 +365,13 @@ def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: 
         )
     skipped, renamed = _plan(store, b)
     kept_stamp = renamed.get(b.kept_stamp, b.kept_stamp)
+    odd = [n for n in b.extras if os.path.lexists(store.root / n) and not _plain_file(store.root / n)]
+    if odd:
+        raise StoreError(
+            f"{', '.join(odd)} exist(s) in the maps folder but not as a regular file; the bundle's copy cannot "
+            "replace it (move it aside first)",
+            path=store.root,
+        )
     conflicts = [
         n for n, e in b.extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
     ]
@@ -325,6 +401,10 @@ def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: 
             w.keep_aside(dest, f"import_{stamp}")
         replace_atomically(work / EXTRAS / name, dest)
     return ImportResult(kept, added, skipped, sorted(b.extras))
+
+
+def _plain_file(p: Path) -> bool:
+    return p.is_file() and not p.is_symlink()
 
 
 def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bundle: Path) -> Version:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -12,10 +13,74 @@ from mapkeeper.fsutil import atomic_write_text
 from mapkeeper.mapfolder import graph_files
 from mapkeeper.store._fs import HashCache
 
-__all__ = ["MANIFEST", "FileEntry", "Problem", "Version", "Why", "read_manifest", "verify_files"]
+__all__ = [
+    "MANIFEST",
+    "FileEntry",
+    "Problem",
+    "Version",
+    "Why",
+    "check_name",
+    "file_entry",
+    "read_manifest",
+    "verify_files",
+]
 
 MANIFEST = "manifest.json"
 FORMAT = "mapkeeper-map-version/1"
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=@,-]*")
+"""A plain file name: no separator, no leading dot, no control or shell-special character (stamps too)."""
+
+
+def check_name(name: object, what: str) -> str:
+    """``name`` when it is a plain file name of a version, else ValueError naming ``what`` and why.
+
+    The one rule for every name a manifest, a bundle index or a stamp carries: a name is joined to a
+    folder of the store, so ``/abs/secret`` or ``../../x`` would reach outside it (issue 14.4).
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"{what} {name!r} is not a string")
+    if len(name.encode("utf-8")) > 255 or not _NAME.fullmatch(name) or name in (MANIFEST, ".", ".."):
+        raise ValueError(
+            f"{what} {name!r} is not a plain file name (letters, digits, _ . + = @ , -; no '/', no leading "
+            "dot, at most 255 bytes)"
+        )
+    return name
+
+
+def file_entry(raw: object, what: str) -> FileEntry:
+    """A ``{"sha256": <64 hex>, "size": <int >= 0>}`` object as a FileEntry; ValueError naming ``what``."""
+    if not isinstance(raw, dict) or set(raw) != {"sha256", "size"}:
+        raise ValueError(f"{what}: expected an object with exactly sha256 and size, got {_shape(raw)}")
+    sha, size = raw["sha256"], raw["size"]
+    if not isinstance(sha, str) or not _SHA256.fullmatch(sha):
+        raise ValueError(f"{what}: sha256 {sha!r} is not 64 lowercase hex digits")
+    if not isinstance(size, int) or isinstance(size, bool) or not 0 <= size < 1 << 53:
+        raise ValueError(f"{what}: size {size!r} is not a byte count")
+    return FileEntry(sha, size)
+
+
+def _shape(raw: object) -> str:
+    """A short description of a JSON value's shape, for an error message."""
+    if isinstance(raw, dict):
+        return "an object with keys " + ", ".join(sorted(map(str, raw)))[:120]
+    return {list: "a list", str: "a string", bool: "a boolean", type(None): "null"}.get(type(raw), type(raw).__name__)
+
+
+def _field(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], *, optional: bool = False) -> Any:
+    """``doc[key]`` when it has the JSON type ``kind`` (bool is never a number); ValueError otherwise."""
+    if key not in doc:
+        if optional:
+            return None
+        raise ValueError(f"{key}: missing")
+    value = doc[key]
+    if value is None and optional:
+        return None
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if (isinstance(value, bool) and bool not in kinds) or not isinstance(value, kinds):
+        raise ValueError(f"{key}: {_shape(value)} where {'/'.join(k.__name__ for k in kinds)} belongs")
+    return value
+
 
 Why = Literal["after a drive", "periodic", "remap", "restore", "first map", "adopted", "import"]
 """Why a version was made; "adopted" = files found at the kept paths before the store managed them."""
@@ -89,35 +154,48 @@ class Version:
 
 
 def read_manifest(folder: Path, *, kept: bool = False) -> Version:
-    """Read ``folder/manifest.json``; StoreError naming the file and the field when it is unusable."""
+    """Read ``folder/manifest.json``; StoreError naming the file and the field when it is unusable.
+
+    Strict about shapes (a list where an object belongs, a string where a number belongs), about names
+    (:func:`check_name`: every file name and the stamp are plain names) and about the stamp matching the
+    folder's name, so that nothing read from a manifest can point outside its version (issue 14.4/14.8).
+    """
     path = folder / MANIFEST
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise StoreError("no manifest: not a complete version", path=path) from None
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:
         raise StoreError(f"manifest unreadable: {exc}", path=path) from None
     try:
+        if not isinstance(doc, dict):
+            raise ValueError(f"the manifest is {_shape(doc)}, not an object")
         if doc.get("format") != FORMAT:
             raise ValueError(f"format {doc.get('format')!r}, expected {FORMAT!r}")
-        files = {str(n): FileEntry(str(e["sha256"]), int(e["size"])) for n, e in dict(doc["files"]).items()}
+        stamp = check_name(_field(doc, "stamp", str), "stamp")
+        if stamp != folder.name:
+            raise ValueError(f"stamp {stamp!r} differs from its folder {folder.name!r}")
+        raw_files = _field(doc, "files", dict)
+        files = {check_name(n, "file name"): file_entry(e, f"files.{n}") for n, e in raw_files.items()}
+        previous = _field(doc, "previous", str, optional=True)
+        restored = _field(doc, "restored_from", str, optional=True)
         return Version(
-            stamp=str(doc["stamp"]),
+            stamp=stamp,
             path=folder,
-            seq=int(doc["seq"]),
-            created=str(doc["created"]),
-            why=str(doc["why"]),
-            identity=str(doc["identity"]),
-            previous=None if doc.get("previous") is None else str(doc["previous"]),
-            spec_hash=str(doc.get("spec_hash", "")),
+            seq=_field(doc, "seq", int),
+            created=_field(doc, "created", str),
+            why=_field(doc, "why", str),
+            identity=_field(doc, "identity", str),
+            previous=None if previous is None else check_name(previous, "previous"),
+            spec_hash=_field(doc, "spec_hash", str, optional=True) or "",
             files=files,
-            driven_m=float(doc.get("driven_m", 0.0)),
-            turned_rad=float(doc.get("turned_rad", 0.0)),
-            restored_from=None if doc.get("restored_from") is None else str(doc["restored_from"]),
-            note=str(doc.get("note", "")),
+            driven_m=float(_field(doc, "driven_m", (int, float), optional=True) or 0.0),
+            turned_rad=float(_field(doc, "turned_rad", (int, float), optional=True) or 0.0),
+            restored_from=None if restored is None else check_name(restored, "restored_from"),
+            note=_field(doc, "note", str, optional=True) or "",
             kept=kept,
         )
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except ValueError as exc:
         raise StoreError(f"manifest field missing or wrong: {exc}", path=path) from None
 
 
