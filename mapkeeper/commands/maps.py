@@ -1,4 +1,5 @@
-"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp).
+"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp,
+report).
 
 Every command takes ``--spec`` (default $MAPKEEPER_SPEC): the store is the spec's
 ``maps.directory``. Restore, commit-remap and import refuse while the navigation
@@ -281,8 +282,47 @@ def _stamp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import UsageError
+    from mapkeeper.fsutil import atomic_write_text, check_output_path, make_parent_folders
+    from mapkeeper.report.build import from_bundle, from_store
+    from mapkeeper.schema import load_spec
+    from mapkeeper.store import MapStore
+
+    if args.output is None and not args.json:
+        raise UsageError("maps report: give -o FILE.html (the page) and/or --json (the data)")
+    if args.from_bundle is not None and args.maps_dir is not None:
+        raise UsageError("maps report: --from-bundle reads a bundle, --maps-dir a folder: give one of them")
+    if args.output is not None:
+        check_output_path(args.output, make_parents=True)  # before the slow work
+    path = spec_path(args)
+    assert path is not None
+    loaded = load_spec(path)
+    robot, page = loaded.spec.robot.name, args.output is not None
+    if args.from_bundle is not None:
+        like = MapStore.from_spec(loaded, navigation_active=None)
+        made = from_bundle(args.from_bundle, like, robot=robot, page=page)
+    else:
+        made = from_store(_store(args), robot=robot, page=page)
+    if args.output is not None and made.html is not None:
+        make_parent_folders(args.output)
+        atomic_write_text(args.output, made.html)
+    r = made.report
+    if args.json:
+        emit_json(r.to_json())
+    else:
+        printer.line(
+            f"wrote {args.output} ({_mb(len(made.html or ''))}): {len(r.versions)} version(s), "
+            f"{len(r.quarantine)} refused save(s), store {'ok' if r.state.verify_ok else 'NOT ok'}"
+        )
+    for piece in r.stale:
+        printer.warn(f"{piece.name} was made for {piece.identity or 'no recorded map'}, not for the kept map")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp`."""
+    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp|report`."""
     group = sub.add_parser("maps", help="the map store: kept graph, history, restore, backup")
     verbs = group.add_subparsers(dest="verb", metavar="VERB")
 
@@ -322,3 +362,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p = verb("stamp", "mark a keepout mask / home pose as made for the kept map (or --check it)", _stamp, json_=False)
     p.add_argument("files", type=Path, nargs="+", help="keepout mask YAML, home pose JSON, ...")
     p.add_argument("--check", action="store_true", help="only check; exit 1 when a file was made for another map")
+    p = verb("report", "the map history as one self-contained HTML page (pictures, plot, quarantine)", _report)
+    p.add_argument("-o", "--output", type=Path, help="the page to write (FILE.html)")
+    p.add_argument(
+        "--from-bundle",
+        type=Path,
+        metavar="FILE.tar",
+        help="read a backup bundle (checked as `maps import` checks it) instead of the maps folder; nothing restored",
+    )

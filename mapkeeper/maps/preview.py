@@ -95,8 +95,12 @@ def render_map(
     mask: OccupancyMap | None = None,
     poses: Sequence[tuple[float, float, float]] = (),
     max_size: int = 1600,
+    first_is_home: bool = True,
 ) -> Rendering:
-    """Draw ``m``; the first pose is drawn as home (green), the others as robot poses (blue)."""
+    """Draw ``m``; the first pose is drawn as home (green), the others as robot poses (blue).
+
+    ``first_is_home=False`` draws every pose as a robot pose (a map with a last pose but no home).
+    """
     from PIL import Image, ImageDraw
 
     longest = max(m.width, m.height)
@@ -150,7 +154,7 @@ def render_map(
     # poses: a dot and an arrow along yaw, 0.4 m long (at least 14 px)
     arrow = max(14.0, 0.4 / m.resolution * ppc)
     for i, (x, y, yaw) in enumerate(poses):
-        color = COLORS["home"] if i == 0 else COLORS["pose"]
+        color = COLORS["home"] if i == 0 and first_is_home else COLORS["pose"]
         px, py = r.to_pixel(x, y)
         tip = (px + arrow * math.cos(yaw), py - arrow * math.sin(yaw))
         rad = max(3.0, arrow / 5)

@@ -65,7 +65,14 @@ home pose carries the identity it was made for in a ``<file>.mapid`` sidecar;
 
 from __future__ import annotations
 
-from mapkeeper.store.bundle import ExportResult, ImportResult, export_store, import_bundle
+from mapkeeper.store.bundle import (
+    BundleIndex,
+    ExportResult,
+    ImportResult,
+    export_store,
+    import_bundle,
+    unpack_for_reading,
+)
 from mapkeeper.store.core import (
     GuardRefused,
     IdentityMismatch,
@@ -74,9 +81,11 @@ from mapkeeper.store.core import (
     RestoreResult,
     SaveTransaction,
 )
+from mapkeeper.store.quarantine import Quarantined
 from mapkeeper.store.version import FileEntry, Problem, Version
 
 __all__ = [
+    "BundleIndex",
     "ExportResult",
     "FileEntry",
     "GuardRefused",
@@ -84,10 +93,12 @@ __all__ = [
     "ImportResult",
     "MapStore",
     "Problem",
+    "Quarantined",
     "RemapResult",
     "RestoreResult",
     "SaveTransaction",
     "Version",
     "export_store",
     "import_bundle",
+    "unpack_for_reading",
 ]

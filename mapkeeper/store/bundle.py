@@ -27,13 +27,21 @@ from pathlib import Path, PurePosixPath
 
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import check_output_path, fsync_dir, make_parent_folders, replace_atomically
-from mapkeeper.mapfolder import HISTORY
+from mapkeeper.mapfolder import HISTORY, META
 from mapkeeper.store._fs import hash_file, os_error_message, utc_now
 from mapkeeper.store.core import MapStore
 from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
 from mapkeeper.store.writer import StagedFiles, StoreWriter
 
-__all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]
+__all__ = [
+    "BUNDLE_FORMAT",
+    "BundleIndex",
+    "ExportResult",
+    "ImportResult",
+    "export_store",
+    "import_bundle",
+    "unpack_for_reading",
+]
 
 BUNDLE_FORMAT = "mapkeeper-store-bundle/1"
 BUNDLE_INDEX = "mapkeeper-bundle.json"
@@ -343,3 +351,55 @@ def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bund
         files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
     )
     return kept
+
+
+@dataclass(frozen=True)
+class BundleIndex:
+    """What a bundle's index says about where and when it was made."""
+
+    path: Path
+    created: str | None
+    source: str | None
+    kept: str
+    identity: str | None
+    spec_hash: str
+    extras: list[str]
+
+
+def unpack_for_reading(bundle: Path, dest: Path) -> BundleIndex:
+    """Unpack ``bundle`` into the empty folder ``dest`` and check it exactly as :func:`import_bundle` does.
+
+    A bundle import would refuse is refused here too (StoreError listing the problems). Then ``dest`` is
+    laid out as a maps folder that a :class:`MapStore` reads without changing anything: the versions in
+    ``history/``, the extras (keepout mask, poses, ``.mapid`` sidecars) at the top and
+    ``.mapkeeper/current`` naming the bundle's kept version. Nothing outside ``dest`` is written.
+    """
+    bundle = Path(bundle)
+    if not bundle.is_file():
+        raise StoreError("no such bundle", path=bundle)
+    try:
+        _unpack(bundle, dest)
+        b = _checked(bundle, dest)
+        index = json.loads((dest / BUNDLE_INDEX).read_text(encoding="utf-8"))
+        for name in b.extras:
+            if PurePosixPath(name).name != name or name in ("", ".", ".."):
+                raise StoreError(f"bundle index names an extra file {name!r} that is not a plain name", path=bundle)
+            (dest / EXTRAS / name).rename(dest / name)
+        (dest / META).mkdir(exist_ok=True)
+        (dest / META / "current").symlink_to(f"../{HISTORY}/{b.kept_stamp}")
+    except OSError as exc:
+        raise StoreError(f"cannot read the bundle: {os_error_message(exc)}", path=bundle) from exc
+
+    def text(key: str) -> str | None:
+        value = index.get(key)
+        return None if value is None else str(value)
+
+    return BundleIndex(
+        path=bundle,
+        created=text("created"),
+        source=text("source"),
+        kept=b.kept_stamp,
+        identity=text("identity"),
+        spec_hash=text("spec_hash") or "",
+        extras=sorted(b.extras),
+    )

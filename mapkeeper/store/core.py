@@ -22,10 +22,11 @@ from mapkeeper.errors import StoreError
 from mapkeeper.mapfolder import GRAPH_SUFFIXES, HISTORY, META, MapFolder, graph_files
 from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store import identity as _identity
-from mapkeeper.store._fs import HashCache, StoreLock, hash_file, utc_now
+from mapkeeper.store._fs import HashCache, Holder, StoreLock, hash_file, utc_now
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import IdentityMismatch
 from mapkeeper.store.images import stage_image
+from mapkeeper.store.quarantine import Quarantined, read_quarantine
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.txn import GuardRefused, SaveTransaction
 from mapkeeper.store.version import MANIFEST, Problem, Version, read_manifest, verify_files
@@ -205,6 +206,14 @@ class MapStore:
     def kept_exists(self) -> bool:
         """True when anything is at the kept paths (a kept graph, even one the store does not manage yet)."""
         return any(os.path.lexists(p) for p in self.kept_paths) or os.path.lexists(self.current)
+
+    def quarantined(self) -> list[Quarantined]:
+        """Every refused or interrupted save in ``history/quarantine/``, newest first, with its reason."""
+        return read_quarantine(self.folder)
+
+    def lock_holder(self) -> Holder | None:
+        """Who holds the store lock now (as the holder recorded itself), or None when nobody does."""
+        return self._lock.holder() if self.is_locked() else None
 
     def legacy_files(self) -> list[Path]:
         """Regular files at the kept/live paths that the store does not manage yet (adopted on the next write)."""

@@ -135,7 +135,7 @@ class SaveTransaction:
         except Refusal as r:
             if prehashed:
                 prehashed.wait()
-            self._refuse(r)
+            self._refuse(r, driven_m, turned_rad)
         except OSError as exc:
             self._fail(exc, prehashed)
         except BaseException:
@@ -158,9 +158,11 @@ class SaveTransaction:
             files[other.name] = other
         return files
 
-    def _refuse(self, r: Refusal) -> NoReturn:
+    def _refuse(self, r: Refusal, driven_m: float, turned_rad: float) -> NoReturn:
         try:
-            where = self.writer.quarantine(self.folder, r.reason, r.detail)
+            where = self.writer.quarantine(
+                self.folder, r.reason, r.detail, why=self.why, driven_m=driven_m, turned_rad=turned_rad
+            )
         finally:
             self._close()
         raise GuardRefused(

@@ -15,11 +15,12 @@ import shutil
 from pathlib import Path
 
 from mapkeeper.errors import StoreError
-from mapkeeper.fsutil import atomic_write_text, fsync_dir
+from mapkeeper.fsutil import fsync_dir
 from mapkeeper.mapfolder import HISTORY, MapFolder
 from mapkeeper.store._fs import Digests, hash_and_fsync, hash_file, os_error_message, replace_symlink, utc_now
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import graph_identity
+from mapkeeper.store.quarantine import write_reason
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.version import FileEntry, Version
 
@@ -176,13 +177,27 @@ class StoreWriter:
             target.unlink()
         os.link(path, target)
 
-    def quarantine(self, folder: Path, reason: str, detail: str) -> Path:
-        """Move ``folder`` to ``history/quarantine/<stamp>`` with a REASON.txt; return where it went."""
+    def quarantine(
+        self,
+        folder: Path,
+        reason: str,
+        detail: str,
+        *,
+        why: str | None = None,
+        driven_m: float | None = None,
+        turned_rad: float | None = None,
+    ) -> Path:
+        """Move ``folder`` to ``history/quarantine/<stamp>`` with a REASON.txt; return where it went.
+
+        REASON.txt also records the version kept now and the save's motion (:mod:`.quarantine`), so the
+        refused save can be shown beside the version it would have replaced.
+        """
         dest = self.folder.quarantine_dir / self.history.new_stamp()
+        kept = self.history.current_stamp()
         self.folder.quarantine_dir.mkdir(parents=True, exist_ok=True)
         folder.rename(dest)
         with contextlib.suppress(OSError):  # a full disk must not hide the refusal itself
-            atomic_write_text(dest / "REASON.txt", f"{reason}: {detail}\n")
+            write_reason(dest, reason, detail, kept=kept, why=why, driven_m=driven_m, turned_rad=turned_rad)
         with contextlib.suppress(OSError):
             fsync_dir(self.folder.quarantine_dir)
         return dest
