@@ -2,7 +2,8 @@
 
 ``mapkeeper supervise`` and ``mapkeeper mapper`` call :func:`supervise` and :func:`first_map`. The
 backend is the simulator when ``--sim`` is given or the spec says ``services.supervisor_backend: sim``
-(test robots without ROS 2), else rclpy (:mod:`.ros2`, imported only then).
+(test robots without ROS 2), else rclpy (:mod:`.ros2`, imported only then: without a sourced ROS 2 the
+command stops with exit 2 and says what to do).
 """
 
 from __future__ import annotations
@@ -24,12 +25,13 @@ from mapkeeper.components.posememory import start_pose
 from mapkeeper.components.runner import Runner
 from mapkeeper.components.supervisor import Boot, Policy, Supervisor
 from mapkeeper.components.units import navigation_probe
-from mapkeeper.errors import CheckFailed
+from mapkeeper.errors import CheckFailed, UsageError
 from mapkeeper.mapfolder import graph_files
 from mapkeeper.schema.loader import LoadedSpec
 from mapkeeper.store import MapStore
 
 if TYPE_CHECKING:
+    from mapkeeper.components.ros2 import Ros2Slam
     from mapkeeper.components.sim import SimRobot, SimSlamToolbox
     from mapkeeper.components.simdrive import SimDrive
 
@@ -62,6 +64,31 @@ class SimOptions:
         )
 
 
+def _ros2_backend() -> type[Ros2Slam]:
+    """The rclpy backend class; UsageError (exit 2) saying what to do when ROS 2 is not importable."""
+    try:
+        from mapkeeper.components.ros2 import Ros2Slam
+    except ImportError as exc:
+        missing = exc.name or str(exc)
+        raise UsageError(
+            f"the ROS 2 backend needs {missing}, which this Python cannot import: run "
+            "`source /opt/ros/humble/setup.bash` (and the robot workspace's install/setup.bash, for "
+            "slam_toolbox's services) in this shell first, or use --sim to run against the simulator"
+        ) from None
+    return Ros2Slam
+
+
+def _first_map_hint(store: MapStore) -> str | None:
+    """How to get a first map, when the store has no kept graph yet."""
+    if store.kept_exists():
+        return None
+    return (
+        f"no kept map in {store.root} yet: make the first map with `mapkeeper mapper` (navigation stopped, "
+        "drive the room, Ctrl-C keeps it), or install an existing pair with `mapkeeper maps install-first "
+        "NAME`; the supervisor keeps slam_toolbox in localization and loads the map as soon as it is there"
+    )
+
+
 def _store(loaded: LoadedSpec) -> MapStore:
     store = MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
     store.folder.require()
@@ -71,6 +98,8 @@ def _store(loaded: LoadedSpec) -> MapStore:
 def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     """Run the supervisor until SIGTERM / SIGINT (or the sim's ``stop``); 0 on a clean stop."""
     spec = loaded.spec
+    use_sim = sim or spec.services.supervisor_backend == "sim"
+    backend_class = None if use_sim else _ros2_backend()
     store = _store(loaded)
     folder = store.folder
     maps_dir = folder.root
@@ -91,7 +120,9 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         )
     kept = str(folder.kept_base)
     notifier = Notifier()
-    use_sim = sim or spec.services.supervisor_backend == "sim"
+    hint = _first_map_hint(store)
+    if hint is not None:
+        log.error("%s", hint)
     log.info(
         "mapkeeper supervise: robot %s, maps %s, backend %s, notify via %s",
         spec.robot.name,
@@ -125,11 +156,8 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         drive.status_provider = lambda: runner.last_status or core.status()
         source_close: Callable[[], None] = drive.close
     else:
-        from mapkeeper.components.ros2 import Ros2Slam
-
-        ros = Ros2Slam(spec)
-        if notifier.watchdog_interval_s is not None:
-            ros.keepalive = notifier.watchdog
+        assert backend_class is not None
+        ros = backend_class(spec)
         runner = Runner(
             core=core, backend=ros, source=ros, store=store, pose_path=folder.last_pose_path, notifier=notifier
         )
@@ -154,20 +182,25 @@ def first_map(
 ) -> FirstMap:
     """The first-map session (see :mod:`.mapper`)."""
     spec = loaded.spec
+    use_sim = sim or spec.services.supervisor_backend == "sim"
+    backend_class = None if use_sim else _ros2_backend()
     store = _store(loaded)
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop["flag"] = True
 
-    use_sim = sim or spec.services.supervisor_backend == "sim"
-    if use_sim:
+    if backend_class is None:
         from mapkeeper.components.sim import SimParams, SimSlamToolbox
         from mapkeeper.components.simdrive import load_world
 
         robot = load_world(sim_options.world, Pose(0.0, 0.0, 0.0))
         problems = preflight(
-            navigation_unit=spec.services.navigation, plugged=robot.plugged, systemctl=systemctl, pgrep=pgrep
+            navigation_unit=spec.services.navigation,
+            plugged=robot.plugged,
+            cmd_vel_publishers=list(robot.cmd_vel_publishers),
+            systemctl=systemctl,
+            pgrep=pgrep,
         )
         if problems:
             raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))
@@ -181,21 +214,27 @@ def first_map(
             )
         finally:
             drive.close()
-    return _first_map_ros2(loaded, store, say=say, systemctl=systemctl, pgrep=pgrep, wait_s=wait_s)
+    return _first_map_ros2(loaded, store, backend_class, say=say, systemctl=systemctl, pgrep=pgrep, wait_s=wait_s)
 
 
 def _first_map_ros2(
-    loaded: LoadedSpec, store: MapStore, *, say: Callable[[str], None], systemctl: str, pgrep: str, wait_s: float
+    loaded: LoadedSpec,
+    store: MapStore,
+    backend_class: type[Ros2Slam],
+    *,
+    say: Callable[[str], None],
+    systemctl: str,
+    pgrep: str,
+    wait_s: float,
 ) -> FirstMap:
     """On the robot: ros2 launch <package> slam.launch.py, our rclpy client beside it."""
     import subprocess
 
-    from mapkeeper.components.ros2 import Ros2Slam
     from mapkeeper.components.supervisor import DriverState
 
     spec = loaded.spec
     # slam.launch.py does not remap the mapping node's pose topic (only nav.launch.py does)
-    ros = Ros2Slam(spec, node_name="mapkeeper_mapper", pose_topic="/pose")
+    ros = backend_class(spec, node_name="mapkeeper_mapper", pose_topic="/pose")
     launch: subprocess.Popen[bytes] | None = None
     stop = {"flag": False}
 
@@ -212,7 +251,11 @@ def _first_map_ros2(
         if plugged is None:
             say(f"warning: no driver state on {spec.topics.driver_state} within 5 s: cannot tell if plugged in")
         problems = preflight(
-            navigation_unit=spec.services.navigation, plugged=plugged, systemctl=systemctl, pgrep=pgrep
+            navigation_unit=spec.services.navigation,
+            plugged=plugged,
+            cmd_vel_publishers=ros.cmd_vel_publishers(),
+            systemctl=systemctl,
+            pgrep=pgrep,
         )
         if problems:
             raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-__all__ = ["GraphSize", "MatchType", "Pose", "SlamBackend"]
+__all__ = ["MatchType", "Pose", "SlamBackend"]
 
 
 @dataclass(frozen=True)
@@ -54,15 +55,16 @@ class MatchType(enum.IntEnum):
     LOCALIZE_AT_POSE = 3
 
 
-@dataclass(frozen=True)
-class GraphSize:
-    """What the running node says about its graph; ``nodes`` is None when it cannot tell (yet)."""
-
-    nodes: int | None
-
-
 class SlamBackend(Protocol):
-    """The calls the supervisor makes on slam_toolbox (services under /slam_toolbox/)."""
+    """The calls the supervisor makes on slam_toolbox (services under /slam_toolbox/).
+
+    What the node publishes by itself (poses, /map, the graph markers, its presence on the ROS graph)
+    comes as events from the event source (:class:`~mapkeeper.components.runner.EventSource`).
+    """
+
+    keepalive: Callable[[], None] | None
+    """Called at least every few tenths of a second while a call is outstanding (the runner kicks the
+    watchdog with it): a long call is not a hang."""
 
     def set_localization_mode(self, localization: bool) -> None:
         """set_localization_mode (std_srvs/SetBool): true = localization, false = mapping."""
@@ -76,10 +78,6 @@ class SlamBackend(Protocol):
 
     def save_map(self, name: str) -> int:
         """save_map (map_saver_cli -f NAME): 0 ok, 1 no map yet, 255 failure; absent in localization."""
-        ...
-
-    def graph_size(self) -> GraphSize:
-        """The node count of the running graph (graph_visualization markers on ROS 2)."""
         ...
 
     def publish_initial_pose(self, pose: Pose) -> None:

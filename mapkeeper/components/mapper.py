@@ -2,7 +2,10 @@
 
 1. Preflight: the navigation unit is stopped (it runs its own slam_toolbox under the same name), no
    second slam_toolbox process runs (``pgrep``; the seed's background mapper ignored ``pkill -INT``),
-   and the robot is not plugged in (a charger or stand records motion that did not happen).
+   no other node publishes /cmd_vel (the base driver latches an e-stop when a second publisher appears,
+   so the teleop the owner starts next would stop the robot; the ROS backend asks the graph with
+   rclpy's get_publishers_info_by_topic, the simulator its world), and the robot is not plugged in (a
+   charger or stand records motion that did not happen).
 2. The mapping node runs with the generated slam.yaml (``ros2 launch <package> slam.launch.py`` on the
    robot, the simulator's async node with ``--sim``).
 3. Wait for /map and the map -> base_link transform: the chain is complete.
@@ -43,7 +46,12 @@ SLAM_PROCESS_PATTERN = "slam_toolbox_node"
 
 
 def preflight(
-    *, navigation_unit: str, plugged: bool | None, systemctl: str = "systemctl", pgrep: str = "pgrep"
+    *,
+    navigation_unit: str,
+    plugged: bool | None,
+    cmd_vel_publishers: list[str] | None = None,
+    systemctl: str = "systemctl",
+    pgrep: str = "pgrep",
 ) -> list[str]:
     """Why a first-map session must not start now (empty when it may)."""
     problems: list[str] = []
@@ -65,6 +73,12 @@ def preflight(
             )
     except FileNotFoundError:
         log.warning("%s not found: cannot tell whether another slam_toolbox runs", pgrep)
+    if cmd_vel_publishers:
+        problems.append(
+            f"{len(cmd_vel_publishers)} other node(s) publish /cmd_vel ({', '.join(cmd_vel_publishers)}): the base "
+            "driver latches an e-stop when a second publisher drives it (the gamepad teleop you start for the "
+            "drive would be that second one); stop them first"
+        )
     if plugged:
         problems.append(
             "the robot is plugged in (charger or stand): mapping there records motion that did not happen; "

@@ -2,8 +2,9 @@
 
 The core (:mod:`.supervisor`) turns each :data:`Event` into a list of :data:`Action`; the runner
 (:mod:`.runner`) executes them against slam_toolbox, the map store and the pose memory and feeds the
-results back as events (:class:`ModeResult`, :class:`GraphResult`, :class:`SaveResult`). A new kind of
-news (say, a restarted slam_toolbox) is one more record here and one more branch in the core.
+results back as events (:class:`ModeResult`, :class:`LoadResult`, :class:`SaveResult`). What
+slam_toolbox publishes on its own comes from the event source: the pose per scan, /map, the graph
+markers (:class:`GraphMarkers`) and whether the node is there at all (:class:`SlamPresence`).
 """
 
 from __future__ import annotations
@@ -16,11 +17,11 @@ from mapkeeper.components.backend import Pose
 __all__ = [
     "Action",
     "Boot",
-    "CheckGraph",
     "DriverState",
     "Event",
-    "GraphResult",
+    "GraphMarkers",
     "LoadGraph",
+    "LoadResult",
     "Log",
     "MapMessage",
     "ModeResult",
@@ -34,6 +35,7 @@ __all__ = [
     "SaveWhy",
     "SetMode",
     "Shutdown",
+    "SlamPresence",
     "Stopped",
     "Tick",
 ]
@@ -106,13 +108,36 @@ class ModeResult:
 
 
 @dataclass(frozen=True)
-class GraphResult:
-    """The answer to :class:`LoadGraph` / :class:`CheckGraph`: the running graph's node count."""
+class LoadResult:
+    """The answer to :class:`LoadGraph`: the deserialize_map call returned (its response is empty, so
+    ``ok`` only says the call went through; the graph markers published after it tell what loaded)."""
 
     now: float
     ok: bool
-    nodes: int | None = None
     error: str = ""
+
+
+@dataclass(frozen=True)
+class GraphMarkers:
+    """One /slam_toolbox/graph_visualization message, counted (:func:`.slamview.count_graph`).
+
+    ``published`` is when the node built it, on the event source's clock (the DELETEALL marker's stamp),
+    so that a message built before a load can never answer for the load.
+    """
+
+    now: float
+    nodes: int
+    localization: int
+    published: float
+
+
+@dataclass(frozen=True)
+class SlamPresence:
+    """slam_toolbox left the ROS graph, came back, or is a new process (:class:`.slamview.IncarnationWatch`)."""
+
+    now: float
+    change: Literal["gone", "back", "restarted"]
+    detail: str = ""
 
 
 @dataclass(frozen=True)
@@ -123,6 +148,9 @@ class SaveResult:
     why: SaveWhy
     ok: bool
     detail: str = ""
+    transient: bool = False
+    """The save failed for a reason outside the graph (disk full, store locked, node not answering):
+    the same graph may be kept by trying again later."""
 
 
 @dataclass(frozen=True)
@@ -133,7 +161,18 @@ class Shutdown:
 
 
 Event = (
-    Boot | PoseEstimate | PoseLost | DriverState | Tick | MapMessage | ModeResult | GraphResult | SaveResult | Shutdown
+    Boot
+    | PoseEstimate
+    | PoseLost
+    | DriverState
+    | Tick
+    | MapMessage
+    | GraphMarkers
+    | SlamPresence
+    | ModeResult
+    | LoadResult
+    | SaveResult
+    | Shutdown
 )
 
 # ---------------------------------------------------------------------------------------------- actions
@@ -148,15 +187,10 @@ class SetMode:
 
 @dataclass(frozen=True)
 class LoadGraph:
-    """deserialize_map(filename, LOCALIZE_AT_POSE, pose), then report the running graph's size."""
+    """deserialize_map(filename, LOCALIZE_AT_POSE, pose) under the store lock."""
 
     filename: str
     pose: Pose
-
-
-@dataclass(frozen=True)
-class CheckGraph:
-    """Report the running graph's size (seed order: the node loaded the graph itself)."""
 
 
 @dataclass(frozen=True)
@@ -204,4 +238,4 @@ class Stopped:
     """Shutdown finished: the runner may exit."""
 
 
-Action = SetMode | LoadGraph | CheckGraph | Save | RememberPose | PublishStatus | Ready | Log | Stopped
+Action = SetMode | LoadGraph | Save | RememberPose | PublishStatus | Ready | Log | Stopped

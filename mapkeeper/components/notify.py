@@ -1,7 +1,8 @@
 """systemd integration in one small module: sd_notify (READY, WATCHDOG, STATUS) and journal logging.
 
-Type=notify: READY=1 once the supervisor's first set_localization_mode succeeded, WATCHDOG=1 at half of
-WATCHDOG_USEC, STATUS=<state>. Under systemd-python (``from systemd import daemon``) the calls go
+Type=notify: READY=1 once the supervisor's first set_localization_mode succeeded, WATCHDOG=1 at least every
+half of WATCHDOG_USEC (sent every quarter, :attr:`Notifier.kick_period_s`, so that a late loop turn
+never makes a gap of more than half), STATUS=<state>. Under systemd-python (``from systemd import daemon``) the calls go
 through libsystemd's sd_notify. Robots get systemd-python from the distro (python3-systemd), which a
 virtualenv sees only when it was made with --system-site-packages; when the import fails we write the
 same datagram to $NOTIFY_SOCKET ourselves (sd_notify's protocol is one AF_UNIX datagram of
@@ -58,9 +59,15 @@ class Notifier:
         usec = os.environ.get("WATCHDOG_USEC", "")
         pid = os.environ.get("WATCHDOG_PID", "")
         self.watchdog_interval_s: float | None = None
+        """Half of WatchdogSec: no two kicks may be further apart than this (None: no watchdog)."""
         if usec.isdigit() and int(usec) > 0 and (not pid or pid == str(os.getpid())):
             self.watchdog_interval_s = int(usec) / 1e6 / 2.0
         self._status = ""
+
+    @property
+    def kick_period_s(self) -> float | None:
+        """How often to send WATCHDOG=1: half of :attr:`watchdog_interval_s`, the slack for a slow loop turn."""
+        return None if self.watchdog_interval_s is None else self.watchdog_interval_s / 2.0
 
     def _send(self, message: str) -> bool:
         if self._daemon is not None:

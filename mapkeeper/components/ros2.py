@@ -1,20 +1,31 @@
 """The ROS 2 backend: rclpy clients for slam_toolbox 2.6.10 and the supervisor's topics. Robot only.
 
-NOT EXERCISED HERE: there is no ROS 2 on the development machines or in CI, so this module is only
-linted and type-checked; the behaviour it relies on is modelled by :mod:`.sim`, which every test uses.
-It is the only module allowed to import rclpy (ruff's banned-api rule), and it is kept thin: it turns
-ROS messages into supervisor events and service calls into :class:`~.backend.SlamBackend` calls, with
-no policy of its own.
+It is the only module allowed to import rclpy (ruff's banned-api rule), and it is kept thin: it turns ROS
+messages into supervisor events and service calls into :class:`~.backend.SlamBackend` calls, with no
+policy of its own. The rules it shares with the simulator live in :mod:`.slamview` (so the fast suite
+checks them); tests/ros/test_supervisor_real.py and test_mapper_real.py run this module against the real
+slam_toolbox 2.6.10.
 
-- Services under /slam_toolbox/: set_localization_mode (std_srvs/SetBool), serialize_map
-  (SerializePoseGraph), deserialize_map (DeserializePoseGraph), save_map (SaveMap). A service that is
-  absent (save_map in localization mode) or does not answer raises SlamError.
-- The pose topic is subscribed RELIABLE + VOLATILE: slam_toolbox offers volatile, and a TRANSIENT_LOCAL
-  ("latched") subscriber never receives a message (incompatible QoS, the seed's 2026-10-06 bug).
+- Services under /slam_toolbox/: set_localization_mode (std_srvs/SetBool; ``success`` is checked),
+  serialize_map (SerializePoseGraph), deserialize_map (DeserializePoseGraph), save_map (SaveMap). A
+  service that is absent (save_map in localization mode) or does not answer raises SlamError. Every wait
+  is bounded and calls :attr:`Ros2Slam.keepalive` every 0.2 s meanwhile (the runner's watchdog kick).
+- The pose topic is subscribed RELIABLE + VOLATILE: slam_toolbox offers volatile (its pose publisher,
+  src/slam_toolbox_common.cpp 209-210, the default QoS of depth 10), and a TRANSIENT_LOCAL ("latched")
+  subscriber never receives a message (incompatible QoS, the seed's 2026-10-06 bug). Each pose is scored
+  against the scan with the pose's header stamp (publishPose stamps it with the scan's, 614 and 631).
 - /map is TRANSIENT_LOCAL (slam_toolbox republishes it every map_update_interval, changed or not); its
   lookup for the scan fit is rebuilt only when the map really changed (:class:`.fit.MapIndex` key).
 - The driver state topic is std_msgs/String JSON with "enabled" and "plugged".
-- The node count comes from /slam_toolbox/graph_visualization (one marker per node).
+- /slam_toolbox/graph_visualization (src/loop_closure_assistant.cpp 69-70: ``rclcpp::QoS(1)``,
+  reliable and volatile) becomes :class:`~.messages.GraphMarkers`: permanent node markers only
+  (:func:`.slamview.count_graph`), with the time the node built the message (the DELETEALL marker's
+  stamp, loop_closure_assistant.cpp 179) on this process's wall clock. This node follows slam_toolbox's
+  ``use_sim_time`` (read once from its parameter service) so that the two clocks compare; an age
+  outside 0..:data:`STAMP_TRUST_S` means they do not, and the receipt time is used instead.
+- The publishers of graph_visualization, by GID (rclpy/node.py get_publishers_info_by_topic,
+  1893-1921), are watched every second (:class:`.slamview.IncarnationWatch`): a new GID is a new
+  slam_toolbox process (:class:`~.messages.SlamPresence`).
 """
 
 from __future__ import annotations
@@ -30,32 +41,46 @@ from typing import TYPE_CHECKING, Any
 import rclpy
 from geometry_msgs.msg import Pose2D, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
 from slam_toolbox.srv import DeserializePoseGraph, SaveMap, SerializePoseGraph
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
-from mapkeeper.components.backend import GraphSize, MatchType, Pose
+from mapkeeper.components.backend import MatchType, Pose
 from mapkeeper.components.fit import MapIndex, scan_fit
-from mapkeeper.components.supervisor import DriverState, Event, MapMessage, PoseEstimate
+from mapkeeper.components.slamview import GraphMarker, IncarnationWatch, StampRing, check_set_bool, count_graph
+from mapkeeper.components.supervisor import DriverState, Event, GraphMarkers, MapMessage, PoseEstimate, SlamPresence
 from mapkeeper.errors import SlamError
 
 if TYPE_CHECKING:
     from mapkeeper.schema.models import RobotSpec
 
-__all__ = ["Ros2Slam"]
+__all__ = ["CMD_VEL_TOPIC", "GRAPH_TOPIC", "Ros2Slam"]
 
 SERVICE_WAIT_S = 5.0
 CALL_TIMEOUT_S = 30.0  # serializing a 13.5 MB graph on a Jetson takes seconds
-GRAPH_WAIT_S = 12.0  # graph_visualization comes with the map updates (map_update_interval 5 s)
+KEEPALIVE_STEP_S = 0.2
+WATCH_PERIOD_S = 1.0
+STAMP_TRUST_S = 30.0
+GRAPH_TOPIC = "/slam_toolbox/graph_visualization"
+CMD_VEL_TOPIC = "/cmd_vel"
+SLAM_NODE = "/slam_toolbox"
 
 
 def _yaw(q: Any) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _stamp_key(stamp: Any) -> tuple[int, int]:
+    return (int(stamp.sec), int(stamp.nanosec))
 
 
 class Ros2Slam:
@@ -64,23 +89,27 @@ class Ros2Slam:
     def __init__(
         self, spec: RobotSpec, *, node_name: str = "mapkeeper_supervisor", pose_topic: str | None = None
     ) -> None:
-        rclpy.init()
+        # no signal handlers of rclpy's own: SIGTERM / SIGINT belong to the runner (a save in flight
+        # must finish), and no ROS arguments from our command line
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.stop_requested = False
         self.keepalive: Callable[[], None] | None = None
-        """Called every few seconds while a service call is outstanding (the runner feeds the watchdog)."""
+        """Called every KEEPALIVE_STEP_S while a service call is outstanding (the runner kicks the watchdog)."""
         self._events: queue.Queue[Event] = queue.Queue()
         self._node = Node(node_name)
         n = self._node
         self._map_frame = spec.frames.map
         self._base_frame = spec.frames.base
-        self._scan: Any = None
+        self._scans: StampRing[tuple[int, int], Any] = StampRing(64)
         self._index: MapIndex | None = None
-        self._markers: tuple[float, int] | None = None
-        self._markers_seen = threading.Condition()
+        self._watch = IncarnationWatch()
+        self._next_watch = 0.0
+        self._clock_followed = False
         self._mode = n.create_client(SetBool, "/slam_toolbox/set_localization_mode")
         self._serialize = n.create_client(SerializePoseGraph, "/slam_toolbox/serialize_map")
         self._deserialize = n.create_client(DeserializePoseGraph, "/slam_toolbox/deserialize_map")
         self._save = n.create_client(SaveMap, "/slam_toolbox/save_map")
+        self._params = n.create_client(GetParameters, f"{SLAM_NODE}/get_parameters")
         volatile = QoSProfile(
             depth=10,
             history=HistoryPolicy.KEEP_LAST,
@@ -97,7 +126,7 @@ class Ros2Slam:
         n.create_subscription(LaserScan, spec.lidar.scan_topic, self._on_scan, qos_profile_sensor_data)
         n.create_subscription(OccupancyGrid, spec.topics.map, self._on_map, latched)
         n.create_subscription(String, spec.topics.driver_state, self._on_driver, volatile)
-        n.create_subscription(MarkerArray, "/slam_toolbox/graph_visualization", self._on_markers, volatile)
+        n.create_subscription(MarkerArray, GRAPH_TOPIC, self._on_markers, volatile)
         self._initialpose = n.create_publisher(PoseWithCovarianceStamped, spec.topics.initialpose, volatile)
         self._status = n.create_publisher(String, spec.topics.status, latched)
         self._executor = MultiThreadedExecutor()
@@ -112,15 +141,23 @@ class Ros2Slam:
         return time.time()
 
     def poll(self, timeout_s: float) -> list[Event]:
-        """Events the callbacks queued, waiting up to ``timeout_s`` for the first."""
+        """Events the callbacks queued, waiting up to ``timeout_s`` for the first; slam_toolbox's presence."""
         out: list[Event] = []
+        if time.monotonic() >= self._next_watch:
+            self._next_watch = time.monotonic() + WATCH_PERIOD_S
+            change = self._watch.update(self._slam_gids())
+            if change is not None:
+                out.append(SlamPresence(time.time(), change, f"graph_visualization publishers {change}"))
         try:
-            out.append(self._events.get(timeout=timeout_s))
+            out.append(self._events.get(timeout=0.0 if out else timeout_s))
             while True:
                 out.append(self._events.get_nowait())
         except queue.Empty:
             pass
         return out
+
+    def _slam_gids(self) -> list[bytes]:
+        return [bytes(i.endpoint_gid) for i in self._node.get_publishers_info_by_topic(GRAPH_TOPIC)]
 
     def close(self) -> None:
         """Stop spinning and shut rclpy down."""
@@ -131,12 +168,12 @@ class Ros2Slam:
     # ---------------------------------------------------------------------------------- callbacks
 
     def _on_scan(self, msg: Any) -> None:
-        self._scan = msg  # scored when its pose arrives: nothing else per scan
+        self._scans.put(_stamp_key(msg.header.stamp), msg)  # scored when its pose arrives
 
     def _on_pose(self, msg: Any) -> None:
         p = msg.pose.pose
         pose = Pose(float(p.position.x), float(p.position.y), _yaw(p.orientation))
-        scan, index = self._scan, self._index
+        scan, index = self._scans.take(_stamp_key(msg.header.stamp)), self._index
         if scan is None or index is None:
             return
         fit = scan_fit(
@@ -173,43 +210,72 @@ class Ros2Slam:
             self._events.put(DriverState(time.time(), bool(d.get("enabled")), bool(d.get("plugged"))))
 
     def _on_markers(self, msg: Any) -> None:
-        with self._markers_seen:
-            self._markers = (time.monotonic(), len(msg.markers))
-            self._markers_seen.notify_all()
+        markers = msg.markers
+        if not markers:
+            return
+        count = count_graph(
+            GraphMarker(m.ns, int(m.id), int(m.type), int(m.action), float(m.color.g), len(m.points)) for m in markers
+        )
+        now = time.time()
+        stamp = markers[0].header.stamp
+        age = (self._node.get_clock().now().nanoseconds - (stamp.sec * 1_000_000_000 + stamp.nanosec)) / 1e9
+        published = now - age if 0.0 <= age <= STAMP_TRUST_S else now
+        self._events.put(GraphMarkers(now, count.nodes, count.localization, published))
 
     # ------------------------------------------------------------------------------------ services
 
+    def _kick(self) -> None:
+        if self.keepalive is not None:
+            self.keepalive()
+
     def _call(self, client: Any, request: Any, name: str) -> Any:
-        if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
-            raise SlamError(f"/slam_toolbox/{name}: service not available")
+        deadline = time.monotonic() + SERVICE_WAIT_S
+        while not client.wait_for_service(timeout_sec=KEEPALIVE_STEP_S):
+            self._kick()
+            if time.monotonic() >= deadline:
+                raise SlamError(f"{client.srv_name}: service not available (waited {SERVICE_WAIT_S:.0f} s)")
         done = threading.Event()
         future = client.call_async(request)
         future.add_done_callback(lambda _f: done.set())
         deadline = time.monotonic() + CALL_TIMEOUT_S
-        # a bounded wait: keep systemd's watchdog fed meanwhile (a long serialize is not a hang)
-        while not done.wait(min(5.0, max(0.0, deadline - time.monotonic()))):
+        # a bounded wait that keeps systemd's watchdog fed (a long serialize is not a hang)
+        while not done.wait(KEEPALIVE_STEP_S):
+            self._kick()
             if time.monotonic() >= deadline:
                 future.cancel()
-                raise SlamError(f"/slam_toolbox/{name}: no answer within {CALL_TIMEOUT_S:.0f} s")
-            if self.keepalive is not None:
-                self.keepalive()
+                raise SlamError(f"{client.srv_name}: no answer within {CALL_TIMEOUT_S:.0f} s")
         result = future.result()
         if result is None:
-            raise SlamError(f"/slam_toolbox/{name}: call failed")
+            raise SlamError(f"{client.srv_name}: call failed")
         return result
 
     def set_localization_mode(self, localization: bool) -> None:
         """true = localization (creates /initialpose, removes save_map), false = mapping."""
-        self._call(self._mode, SetBool.Request(data=localization), "set_localization_mode")
+        res = self._call(self._mode, SetBool.Request(data=localization), "set_localization_mode")
+        check_set_bool(res.success, res.message, service="/slam_toolbox/set_localization_mode", data=localization)
+        if not self._clock_followed:
+            self._follow_clock()
+
+    def _follow_clock(self) -> None:
+        """Use sim time when slam_toolbox does, so that its marker stamps compare with this node's clock."""
+        try:
+            res = self._call(self._params, GetParameters.Request(names=["use_sim_time"]), "get_parameters")
+        except SlamError:
+            return  # the stamps then fall back to the receipt time
+        self._clock_followed = True
+        values = list(res.values)
+        if not values or values[0].type != ParameterType.PARAMETER_BOOL:
+            return
+        theirs = bool(values[0].bool_value)
+        if theirs != bool(self._node.get_parameter("use_sim_time").value):
+            self._node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, theirs)])
 
     def deserialize_map(self, filename: str, match_type: MatchType, pose: Pose) -> None:
-        """The response is empty: the caller checks the graph size afterwards."""
+        """The response is empty: the graph markers published afterwards tell whether it loaded."""
         req = DeserializePoseGraph.Request()
         req.filename = filename
         req.match_type = int(match_type)
         req.initial_pose = Pose2D(x=float(pose.x), y=float(pose.y), theta=float(pose.yaw))
-        with self._markers_seen:
-            self._markers = None
         self._call(self._deserialize, req, "deserialize_map")
 
     def serialize_map(self, filename: str) -> int:
@@ -223,14 +289,6 @@ class Ros2Slam:
         req.name = String(data=name)
         res = self._call(self._save, req, "save_map")
         return int(res.result)
-
-    def graph_size(self) -> GraphSize:
-        """Markers on /slam_toolbox/graph_visualization (waits briefly for a fresh message)."""
-        deadline = time.monotonic() + GRAPH_WAIT_S
-        with self._markers_seen:
-            while self._markers is None and time.monotonic() < deadline:
-                self._markers_seen.wait(max(0.0, deadline - time.monotonic()))
-            return GraphSize(None if self._markers is None else self._markers[1])
 
     def publish_initial_pose(self, pose: Pose) -> None:
         """/initialpose in the map frame (heard only after set_localization_mode(true))."""
@@ -246,6 +304,19 @@ class Ros2Slam:
     def publish_status(self, record: dict[str, object]) -> None:
         """std_msgs/String JSON on the status topic (latched: a late reader sees the latest)."""
         self._status.publish(String(data=json.dumps(record)))
+
+    # ---------------------------------------------------------------------------------- the graph
+
+    def cmd_vel_publishers(self, topic: str = CMD_VEL_TOPIC) -> list[str]:
+        """Fully qualified names of the nodes that publish ``topic`` (the mapper's preflight)."""
+        me = self._node.get_fully_qualified_name()
+        names = []
+        for info in self._node.get_publishers_info_by_topic(topic):
+            ns = info.node_namespace.rstrip("/")
+            full = f"{ns}/{info.node_name}"
+            if full != me and full not in names:
+                names.append(full)
+        return names
 
     def transform_ready(self, timeout_s: float) -> bool:
         """Whether map -> base_link resolves (the mapper's check that the chain is complete)."""

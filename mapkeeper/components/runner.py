@@ -7,16 +7,23 @@ is therefore never interleaved with a mode switch, and SIGTERM (which only sets 
 progress finish or abort through the store's transaction before the clean shutdown starts.
 
 The watchdog is kicked from this loop on wall time, so a loop that hangs (a slam_toolbox call that never
-returns) is restarted by systemd instead of sitting there with the map in an unknown state.
+returns) is restarted by systemd instead of sitting there with the map in an unknown state. Every wait
+that can be long is bounded and kicks it meanwhile (:meth:`Runner.keepalive`): the store lock is taken in
+short attempts, the backends call the keepalive while a service call is outstanding (a 13.5 MB serialize
+on a Jetson takes seconds), and the check of a load waits for its graph marker message as an event, not
+in a blocking call. The kicks come every quarter of WatchdogSec (:attr:`.notify.Notifier.kick_period_s`),
+so no path goes longer than half of it without one.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import logging
 import signal
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Protocol
@@ -27,10 +34,9 @@ from mapkeeper.components.posememory import write_last_pose
 from mapkeeper.components.supervisor import (
     Action,
     Boot,
-    CheckGraph,
     Event,
-    GraphResult,
     LoadGraph,
+    LoadResult,
     Log,
     ModeResult,
     PublishStatus,
@@ -44,7 +50,7 @@ from mapkeeper.components.supervisor import (
     Supervisor,
     Tick,
 )
-from mapkeeper.errors import MapkeeperError, SlamError, StoreError
+from mapkeeper.errors import MapkeeperError, SlamError, StoreError, StoreLocked
 from mapkeeper.mapfolder import graph_files
 from mapkeeper.store import GuardRefused, MapStore
 
@@ -55,6 +61,18 @@ log = logging.getLogger("mapkeeper.supervisor")
 TICK_S = 1.0
 STOP_GRACE_S = 30.0
 """After SIGTERM, give the shutdown (a save in flight, the mode call) this long before leaving anyway."""
+LOAD_LOCK_WAIT_S = 10.0
+SAVE_LOCK_WAIT_S = 5.0
+LOCK_STEP_S = 0.2
+"""The store lock is tried this often while waiting for it (the watchdog is kicked in between)."""
+
+
+def _os_error(exc: OSError) -> str:
+    """An OSError in words (the supervisor reports it and carries on)."""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "no space left on the device (disk full)"
+    text = exc.strerror or str(exc)
+    return f"{text} ({exc.filename})" if exc.filename else text
 
 
 class EventSource(Protocol):
@@ -101,7 +119,25 @@ class Runner:
         self.backend_calls = 0
         self.store_calls = 0
         self.pose_writes = 0
+        self.kicks = 0
+        self._pose_failing = False
         self._stop = False
+        self._kick_s = notifier.kick_period_s
+        self._next_kick = time.monotonic()
+        if hasattr(backend, "keepalive"):
+            backend.keepalive = self.keepalive
+
+    # ------------------------------------------------------------------------------------ watchdog
+
+    def keepalive(self) -> None:
+        """WATCHDOG=1 when the kick period is over; cheap enough to call from any wait, as often as liked."""
+        if self._kick_s is None:
+            return
+        now = time.monotonic()
+        if now >= self._next_kick:
+            self.notifier.watchdog()
+            self.kicks += 1
+            self._next_kick = now + self._kick_s
 
     # ------------------------------------------------------------------------------------- signals
 
@@ -124,8 +160,6 @@ class Runner:
         src = self.source
         self.feed(boot)
         next_tick = src.clock() + TICK_S
-        wd = self.notifier.watchdog_interval_s
-        next_wd = time.monotonic()
         give_up: float | None = None
         while not self.stopped:
             if (self._stop or src.stop_requested) and give_up is None:
@@ -136,16 +170,15 @@ class Runner:
             if give_up is not None and time.monotonic() > give_up:
                 log.error("shutdown did not finish within %.0f s; leaving anyway", STOP_GRACE_S)
                 break
-            timeout = 0.5 if wd is None else max(0.0, min(0.5, next_wd - time.monotonic()))
+            self.keepalive()
+            timeout = 0.5 if self._kick_s is None else max(0.0, min(0.5, self._next_kick - time.monotonic()))
             for ev in src.poll(timeout):
                 self.feed(ev)
+                self.keepalive()
             now = src.clock()
             if now >= next_tick:
                 next_tick = max(next_tick + TICK_S, now - TICK_S)
                 self.feed(Tick(now))
-            if wd is not None and time.monotonic() >= next_wd:
-                self.notifier.watchdog()
-                next_wd = time.monotonic() + wd
         return 0
 
     def feed(self, event: Event) -> None:
@@ -154,6 +187,7 @@ class Runner:
         while queue:
             for action in self.core.handle(queue.popleft()):
                 result = self._execute(action)
+                self.keepalive()
                 if result is not None:
                     queue.append(result)
 
@@ -174,7 +208,13 @@ class Runner:
             try:
                 write_last_pose(self.pose_path, a.pose, fit=a.fit, t=a.now, identity=self.identity)
             except OSError as exc:
-                log.warning("%s: pose not remembered: %s", self.pose_path, exc)
+                if not self._pose_failing:  # once, not once a second while the disk stays full
+                    log.warning("%s: pose not remembered (until it can be written again): %s", self.pose_path, exc)
+                self._pose_failing = True
+            else:
+                if self._pose_failing:
+                    log.info("%s: pose remembered again", self.pose_path)
+                self._pose_failing = False
         elif isinstance(a, SetMode):
             self.backend_calls += 1
             try:
@@ -184,49 +224,80 @@ class Runner:
             return ModeResult(now, a.localization, True)
         elif isinstance(a, Ready):
             self.notifier.ready(self.core.state)
-        elif isinstance(a, LoadGraph | CheckGraph):
-            return self._graph(a, now)
+        elif isinstance(a, LoadGraph):
+            return self._load(a)
         elif isinstance(a, Save):
             return self._save(a)
         elif isinstance(a, Stopped):
             self.stopped = True
         return None
 
-    def _graph(self, a: LoadGraph | CheckGraph, now: float) -> GraphResult:
+    @contextlib.contextmanager
+    def _store_lock(self, owner: str, wait_s: float) -> Iterator[None]:
+        """The store lock, waited for in short attempts with the watchdog kicked in between."""
+        deadline = time.monotonic() + wait_s
+        with contextlib.ExitStack() as stack:
+            while True:
+                try:
+                    stack.enter_context(self.store.lock(owner, wait_s=0.0))
+                    break
+                except StoreLocked as exc:
+                    if time.monotonic() >= deadline:
+                        raise StoreLocked(f"{exc.message} (waited {wait_s:g} s)", path=exc.path) from None
+                self.keepalive()
+                time.sleep(min(LOCK_STEP_S, max(0.0, deadline - time.monotonic())))
+            yield
+
+    def _load(self, a: LoadGraph) -> LoadResult:
+        """deserialize_map under the store lock; the graph markers published after it tell what loaded."""
         self.backend_calls += 1
+        missing = [Path(f).name for f in graph_files(a.filename) if not Path(f).exists()]
+        if missing:
+            where = Path(a.filename).parent
+            return LoadResult(
+                self.source.clock(),
+                False,
+                f"no kept graph: {' and '.join(missing)} missing in {where} (make the first map with "
+                "`mapkeeper mapper`, or install one with `mapkeeper maps install-first`)",
+            )
         try:
-            if isinstance(a, LoadGraph):
-                missing = [Path(f).name for f in graph_files(a.filename) if not Path(f).exists()]
-                if missing:
-                    where = Path(a.filename).parent
-                    return GraphResult(now, False, error=f"no kept graph: {' and '.join(missing)} missing in {where}")
-                # under the store lock: a restore swapping the pair between the node's two opens would
-                # hand it a mixed pair
-                self.store_calls += 1
-                with self.store.lock("supervisor (load)", wait_s=10.0):
-                    self.backend.deserialize_map(a.filename, MatchType.LOCALIZE_AT_POSE, a.pose)
-            size = self.backend.graph_size()
+            # under the store lock: a restore swapping the pair between the node's two opens would
+            # hand it a mixed pair
+            self.store_calls += 1
+            with self._store_lock("supervisor (load)", LOAD_LOCK_WAIT_S):
+                self.backend.deserialize_map(a.filename, MatchType.LOCALIZE_AT_POSE, a.pose)
         except (SlamError, StoreError) as exc:
-            return GraphResult(self.source.clock(), False, error=str(exc))
-        return GraphResult(self.source.clock(), True, nodes=size.nodes)
+            return LoadResult(self.source.clock(), False, str(exc))
+        except OSError as exc:
+            return LoadResult(self.source.clock(), False, f"the map store: {_os_error(exc)}")
+        return LoadResult(self.source.clock(), True)
 
     def _save(self, a: Save) -> SaveResult:
-        """serialize_map + save_map into the store's staging folder, then commit (verify + guards)."""
+        """serialize_map + save_map into the store's staging folder, then commit (verify + guards).
+
+        Every failure is a SaveResult, never an exception out of the loop: a full disk (ENOSPC) or a
+        store that cannot be locked leaves the kept map as it was, and is tried again later (transient);
+        a guard's verdict on the graph itself is not.
+        """
         self.store_calls += 1
         self.backend_calls += 1
         try:
-            with self.store.lock("supervisor", wait_s=5.0), self.store.begin_save(a.why) as txn:
+            with self._store_lock("supervisor", SAVE_LOCK_WAIT_S), self.store.begin_save(a.why) as txn:
                 rc = self.backend.serialize_map(str(txn.graph_base))
                 if rc != 0:
                     raise SlamError(f"serialize_map answered {rc}")
                 rc = self.backend.save_map(str(txn.image_base))
                 if rc != 0:
                     raise SlamError(f"save_map answered {rc}" + (" (no map received yet)" if rc == 1 else ""))
+                self.keepalive()
                 version = txn.commit(driven_m=a.driven_m, turned_rad=a.turned_rad)
         except GuardRefused as exc:
-            return SaveResult(self.source.clock(), a.why, False, f"refused: {exc.message}")
+            transient = exc.reason == "disk full"
+            return SaveResult(self.source.clock(), a.why, False, f"refused: {exc.message}", transient)
         except MapkeeperError as exc:
-            return SaveResult(self.source.clock(), a.why, False, f"failed: {exc.message}")
+            return SaveResult(self.source.clock(), a.why, False, f"failed: {exc.message}", True)
+        except OSError as exc:
+            return SaveResult(self.source.clock(), a.why, False, f"failed: {_os_error(exc)}", True)
         size = version.graph_bytes(self.store.kept)
         return SaveResult(
             self.source.clock(), a.why, True, f"graph ok, image ok, version {version.stamp} ({size} bytes)"

@@ -16,13 +16,24 @@ FIELD_NOTES.md documents, traps included, on a simulated robot in a rectangular 
   +-20 deg of the truth it lands right, otherwise at the wrong start pose (doubled walls: ``spoiled``).
 - Loop closures in localization mode move permanent nodes a little; the next serialize in mapping keeps
   the moved nodes.
-- Graph files are Boost-like binary archives written in place without a temporary file, sized like the
-  real ones: a correlation-grid block sized by max_laser_range (about 3 MB at 8 m, 16 MB at 20 m) in the
-  .posegraph, and per-node scan records (the seed's first room map of ~160 nodes: 4.0 MB + 0.61 MB).
-  ``crash_next_serialize`` kills the node half-way through writing the .posegraph (truncated file);
-  ``serialize_stall_s`` stalls it half-way (so a test can kill the supervisor in the middle of a save).
+- Graph files (:mod:`.simgraph`) are Boost-like binary archives written in place without a temporary
+  file, sized like the real ones. ``crash_next_serialize`` kills the node half-way through writing the
+  .posegraph (truncated file); ``serialize_stall_s`` stalls it half-way (so a test can kill the supervisor
+  in the middle of a save).
 - Poses carry a fit score: high while the estimate agrees with the truth and the scan sees mapped
   space, low once the estimate is off by more than the matcher's window (a wrong start pose, a kidnap).
+- The graph markers (:meth:`SimSlamToolbox.graph_markers`) have upstream's shape exactly
+  (:mod:`.slamview`): nothing for an empty graph, else DELETEALL, one SPHERE per vertex (localization
+  buffer vertices with ``color.g`` 1), two LINE_LISTs. In localization mode a scan that moved far
+  enough adds a temporary vertex to the localization buffer (at most ``scan_buffer_size``), which
+  switching back to mapping clears, as karto does (Mapper.cpp AddScanToLocalizationBuffer,
+  ClearLocalizationBuffer); the first mapping scan after that becomes a node (no last scan).
+- The node can be killed and started again (:meth:`SimSlamToolbox.kill`, :meth:`SimSlamToolbox.start`,
+  what launch's respawn does): a new process with new publisher GIDs (:meth:`publisher_gids`), in
+  mapping with an empty graph (or, started with map_file_name + map_start_pose, the graph loaded at
+  the launch file's start pose), whatever the old process had.
+- Long calls (``serialize_stall_s``, ``deserialize_stall_s``) call :attr:`SimSlamToolbox.keepalive`
+  while they last, as the rclpy backend does while it waits for an answer.
 """
 
 from __future__ import annotations
@@ -31,116 +42,46 @@ import hashlib
 import logging
 import math
 import os
-import struct
 import time
-from dataclasses import dataclass, field
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import IO, TYPE_CHECKING, Literal
 
-from mapkeeper.components.backend import GraphSize, MatchType, Pose, wrap_angle
+from mapkeeper.components.backend import MatchType, Pose, wrap_angle
+from mapkeeper.components.simgraph import (
+    ARCHIVE_SIGNATURE,
+    Room,
+    SimGraphError,
+    SimNode,
+    SimParams,
+    read_graph,
+    write_graph,
+)
+from mapkeeper.components.slamview import ADD, DELETEALL, EDGES_NS, LINE_LIST, NODES_NS, SPHERE, GraphMarker
 from mapkeeper.errors import SlamError
-from mapkeeper.mapfolder import graph_files
 
 if TYPE_CHECKING:
     import numpy as np
     import numpy.typing as npt
 
-    from mapkeeper.schema.models import RobotSpec
-
-__all__ = ["ARCHIVE_SIGNATURE", "Room", "SimNode", "SimParams", "SimRobot", "SimSlamToolbox", "read_graph"]
+# the graph files and parameters live in .simgraph; re-exported, so callers may import them from either
+__all__ = [
+    "ARCHIVE_SIGNATURE",
+    "Room",
+    "SimGraphError",
+    "SimNode",
+    "SimParams",
+    "SimRobot",
+    "SimSlamToolbox",
+    "read_graph",
+]
 
 log = logging.getLogger(__name__)
 
-ARCHIVE_SIGNATURE = b"serialization::archive"
-_LIBRARY_VERSION = 17  # Boost 1.74 (jammy) writes archive library version 17
-_SIM_MAGIC = b"MKSIM1"
 _MATCH_WINDOW_M = 0.25
 _MATCH_WINDOW_RAD = math.radians(20.0)
-
-
-@dataclass(frozen=True)
-class Room:
-    """The simulated room: an axis-aligned rectangle in the world (= kept map) frame."""
-
-    x0: float = -1.36
-    y0: float = -3.11
-    x1: float = 3.14
-    y1: float = 3.89
-
-    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
-        """Whether (x, y) lies inside, ``margin`` metres away from the walls."""
-        return self.x0 + margin <= x <= self.x1 - margin and self.y0 + margin <= y <= self.y1 - margin
-
-
-@dataclass(frozen=True)
-class SimParams:
-    """The slam_toolbox parameters the simulator reacts to (the rest do not change what it models)."""
-
-    max_laser_range: float = 8.0
-    resolution: float = 0.05
-    minimum_travel_distance: float = 0.2
-    minimum_travel_heading: float = 0.3
-    correlation_search_space_dimension: float = 0.5
-    correlation_search_space_resolution: float = 0.01
-    loop_search_space_dimension: float = 8.0
-    loop_search_space_resolution: float = 0.05
-    beams: int = 470
-    """Readings per scan kept per node (sizes the per-node records)."""
-    room: Room = field(default_factory=Room)
-
-    @classmethod
-    def from_spec(cls, spec: RobotSpec) -> SimParams:
-        """Parameters as the spec's slam.yaml sets them: the spec's resolved slam parameter set (overrides,
-        values derived from the lidar, stock values), resolved once by the loader."""
-        slam = spec.resolved_slam
-
-        def value(name: str) -> float:
-            return float(slam.value(name))
-
-        return cls(
-            max_laser_range=value("max_laser_range"),
-            resolution=value("resolution"),
-            minimum_travel_distance=value("minimum_travel_distance"),
-            minimum_travel_heading=value("minimum_travel_heading"),
-            correlation_search_space_dimension=value("correlation_search_space_dimension"),
-            correlation_search_space_resolution=value("correlation_search_space_resolution"),
-            loop_search_space_dimension=value("loop_search_space_dimension"),
-            loop_search_space_resolution=value("loop_search_space_resolution"),
-        )
-
-    def grid_bytes(self) -> int:
-        """Size of the correlation grids karto stores in the .posegraph (sequential + loop matcher).
-
-        Karto sizes each grid as search dimension / resolution plus a margin of the laser range on
-        both sides, one byte per cell: that is why max_laser_range dominates the graph's size.
-        """
-        total = 0
-        for dim, res in (
-            (self.correlation_search_space_dimension, self.correlation_search_space_resolution),
-            (self.loop_search_space_dimension, self.loop_search_space_resolution),
-        ):
-            side = round(dim / res) + 2 * math.ceil(self.max_laser_range / res)
-            total += side * side
-        return total
-
-    def posegraph_node_bytes(self) -> int:
-        """One vertex with its scan (pose, covariance, readings, point cache) in the .posegraph."""
-        return 128 + self.beams * 14
-
-    def data_node_bytes(self) -> int:
-        """One scan record in the .data (dataset) archive."""
-        return 64 + self.beams * 8
-
-
-@dataclass
-class SimNode:
-    """A permanent node of the graph; ``truth`` is where the robot really was (for tests)."""
-
-    id: int
-    pose: Pose
-    truth: Pose
-    phantom: bool = False
-    spoiled: bool = False
 
 
 def _compose(a: Pose, b: Pose) -> Pose:
@@ -164,6 +105,8 @@ class SimRobot:
     odom: Pose = _ORIGIN
     enabled: bool = False
     plugged: bool = False
+    cmd_vel_publishers: tuple[str, ...] = ()
+    """Other nodes publishing /cmd_vel on this robot (a teleop left running, navigation's controller)."""
 
     def move(self, v: float, w: float, dt: float, *, on_stand: bool = False) -> None:
         """Drive at (v, w) for dt seconds; on a stand only the odometry moves (phantom motion)."""
@@ -183,80 +126,6 @@ class _Graph:
     origin: Pose
     """Where this graph's map frame lies in the room (identity for the kept map's frame)."""
     last_node_odom: Pose | None = None
-
-
-@dataclass(frozen=True)
-class LoadedGraph:
-    """What :func:`read_graph` found in a .posegraph + .data pair."""
-
-    nodes: list[SimNode]
-    origin: Pose
-    tag: bytes
-
-
-def _header() -> bytes:
-    # boost::archive::binary_oarchive: signature as a length-prefixed string, library version, then
-    # the sizes of int/long/float/double and an endianness probe
-    return (
-        struct.pack("<Q", len(ARCHIVE_SIGNATURE))
-        + ARCHIVE_SIGNATURE
-        + struct.pack("<H", _LIBRARY_VERSION)
-        + bytes([4, 8, 4, 8])
-        + struct.pack("<i", 1)
-    )
-
-
-_NODE = struct.Struct("<IBBdddddd")
-
-
-def _filler(seed: bytes, n: int) -> bytes:
-    """Deterministic bytes standing in for a node's readings (change when the node moves)."""
-    block = hashlib.blake2b(seed, digest_size=64).digest()
-    reps, rest = divmod(n, len(block))
-    return block * reps + block[:rest]
-
-
-class SimGraphError(Exception):
-    """A graph pair the simulated node cannot read (what the real node only logs)."""
-
-
-def read_graph(base: str | Path, params: SimParams) -> LoadedGraph:
-    """Read a pair the simulator wrote; SimGraphError when either file is missing, short or mismatched."""
-    pg_file, data_file = graph_files(str(base))
-    try:
-        pg = Path(pg_file).read_bytes()
-        data = Path(data_file).read_bytes()
-    except OSError as exc:
-        raise SimGraphError(f"cannot open {exc.filename}: {exc.strerror}") from exc
-    head = _header()
-    for name, blob in ((pg_file, pg), (data_file, data)):
-        if not blob.startswith(head):
-            raise SimGraphError(f"{name}: not a boost binary archive (invalid signature)")
-    off = len(head)
-    meta = struct.Struct("<6s8sQddd")
-    if len(pg) < off + meta.size:
-        raise SimGraphError(f"{pg_file}: input stream error (truncated)")
-    magic, tag, count, ox, oy, oyaw = meta.unpack_from(pg, off)
-    if magic != _SIM_MAGIC:
-        raise SimGraphError(f"{pg_file}: unsupported archive content")
-    off += meta.size
-    node_bytes = params.posegraph_node_bytes()
-    expect = off + count * node_bytes + params.grid_bytes()
-    if len(pg) != expect:
-        raise SimGraphError(f"{pg_file}: input stream error ({len(pg)} bytes, expected {expect})")
-    nodes: list[SimNode] = []
-    for i in range(count):
-        nid, phantom, spoiled, x, y, yaw, tx, ty, tyaw = _NODE.unpack_from(pg, off + i * node_bytes)
-        nodes.append(SimNode(nid, Pose(x, y, yaw), Pose(tx, ty, tyaw), bool(phantom), bool(spoiled)))
-    dmeta = struct.Struct("<8sQ")
-    if len(data) < len(head) + dmeta.size:
-        raise SimGraphError(f"{data_file}: input stream error (truncated)")
-    dtag, dcount = dmeta.unpack_from(data, len(head))
-    if len(data) != len(head) + dmeta.size + dcount * params.data_node_bytes():
-        raise SimGraphError(f"{data_file}: input stream error (truncated)")
-    if dtag != tag or dcount != count:
-        raise SimGraphError(f"{data_file} does not belong to {pg_file} (not from the same save)")
-    return LoadedGraph(nodes, Pose(ox, oy, oyaw), tag)
 
 
 class SimSlamToolbox:
@@ -279,34 +148,70 @@ class SimSlamToolbox:
         self.robot = robot
         self.params = params or SimParams()
         self.node = node
-        self.mode: Literal["mapping", "localization"] = "mapping"  # whatever `mode` says
-        self.initialpose_subscribed = False
-        self.dead = False
+        self.keepalive: Callable[[], None] | None = None
         self.crash_next_serialize = False
         self.serialize_stall_s = 0.0
         """Wall seconds the next serialize stalls half-way (a 13.5 MB graph on a Jetson takes a while)."""
+        self.deserialize_stall_s = 0.0
+        """Wall seconds the next deserialize takes (reading a big graph)."""
         self.fit_override: float | None = None
         self.ignored_initial_poses = 0
         self.loop_closure_moves = 0
+        self.incarnation = 0
         self.logs: list[str] = []
         self.calls: list[str] = []
         self.last_status: dict[str, object] = {}
+        self._launch = (map_file_name, map_start_pose)
+        self.start()
+
+    def start(self) -> None:
+        """A new node process (the first, or launch's respawn): everything the old one had is gone."""
+        robot = self.robot
+        self.incarnation += 1
+        self.dead = False
+        self.mode: Literal["mapping", "localization"] = "mapping"  # whatever `mode` says
+        self.initialpose_subscribed = False
         self._scans = 0
         self._saves = 0
         # the graph's frame starts where the robot stands when the node starts (odometry origin)
         self._graph = _Graph([], _compose(robot.truth, _inverse(robot.odom)))
+        self._loc_buffer: deque[SimNode] = deque()
+        self._next_id = 0
         self._map_to_odom = _ORIGIN
         self._first_scan_pending = False
         self._last_scan_odom = robot.odom
+        map_file_name, map_start_pose = self._launch
         if map_file_name is not None and map_start_pose is not None:
             # map_file_name is honoured only together with map_start_pose (FIELD_NOTES)
             if self._load(map_file_name, map_start_pose, processing="mapping"):
                 self._first_scan_pending = True
         elif map_file_name is not None:
             self._log("warn", "map_file_name set without map_start_pose or map_start_at_dock: ignored")
+        if self.incarnation > 1:
+            self._log("info", f"node started again (process {self.incarnation})")
         # the node's first scan almost surely arrives before any supervisor call: in mapping mode it
         # becomes a permanent node (of the loaded graph, or of a scratch graph)
         self.process_scan()
+
+    def kill(self) -> None:
+        """The process dies (SIGKILL, a segfault): no scans, no services, its publishers leave the graph."""
+        if not self.dead:
+            self.dead = True
+            self._log("fatal", "process died")
+
+    def publisher_gids(self) -> list[bytes]:
+        """The GIDs of the node's publishers on the ROS graph: one per process, none while dead."""
+        if self.dead:
+            return []
+        return [hashlib.blake2b(f"{id(self)}:{self.incarnation}".encode(), digest_size=16).digest()]
+
+    def _stall(self, seconds: float) -> None:
+        """Take ``seconds`` of wall time, calling the keepalive meanwhile (a long call, not a hang)."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            time.sleep(min(0.05, left))
+            if self.keepalive is not None:
+                self.keepalive()
 
     # ---------------------------------------------------------------------------------------- helpers
 
@@ -323,6 +228,11 @@ class SimSlamToolbox:
     def nodes(self) -> list[SimNode]:
         """The running graph's permanent nodes."""
         return self._graph.nodes
+
+    @property
+    def localization_vertices(self) -> list[SimNode]:
+        """The temporary vertices of the localization buffer (localization mode only)."""
+        return list(self._loc_buffer)
 
     def estimate(self) -> Pose:
         """The pose the node publishes: map->odom composed with odometry."""
@@ -353,25 +263,44 @@ class SimSlamToolbox:
             fit = max(0.05, 0.85 - 1.5 * err_m - 1.0 * err_rad) if covered else 0.1
         if self.mode == "mapping":
             self._maybe_add_node(est, truth)
-        elif self._scans % 50 == 0 and self._graph.nodes and self.robot.odom != self._last_scan_odom:
-            self._loop_closure_nudge(est)
+        else:
+            self._maybe_add_localization_vertex(est)
+            if self._scans % 50 == 0 and self._graph.nodes and self.robot.odom != self._last_scan_odom:
+                self._loop_closure_nudge(est)
         self._last_scan_odom = self.robot.odom
         if self.fit_override is not None:
             fit = self.fit_override
         return est, fit
 
+    def _moved_enough(self) -> bool:
+        last = self._graph.last_node_odom
+        if last is None:
+            return True
+        odom = self.robot.odom
+        return (
+            last.distance_to(odom) >= self.params.minimum_travel_distance - 1e-9
+            or last.turn_to(odom) >= self.params.minimum_travel_heading - 1e-9
+        )
+
+    def _new_id(self) -> int:
+        nid = max(self._next_id, self._graph.nodes[-1].id + 1 if self._graph.nodes else 0)
+        self._next_id = nid + 1
+        return nid
+
+    def _maybe_add_localization_vertex(self, est: Pose) -> None:
+        """A localization-buffer vertex per scan that moved enough; the oldest beyond scan_buffer_size goes."""
+        if not self._moved_enough():
+            return
+        self._loc_buffer.append(SimNode(self._new_id(), est, self.robot.truth))
+        self._graph.last_node_odom = self.robot.odom
+        while len(self._loc_buffer) > self.params.scan_buffer_size:
+            self._loc_buffer.popleft()
+
     def _maybe_add_node(self, est: Pose, truth: Pose) -> None:
         g = self._graph
         last = g.last_node_odom
         odom = self.robot.odom
-        if self._first_scan_pending or last is None:
-            add = True
-        else:
-            add = (
-                last.distance_to(odom) >= self.params.minimum_travel_distance - 1e-9
-                or last.turn_to(odom) >= self.params.minimum_travel_heading - 1e-9
-            )
-        if not add:
+        if not (self._first_scan_pending or self._moved_enough()):
             return
         truth_world = self.robot.truth
         prev = g.nodes[-1].truth if g.nodes else None
@@ -382,7 +311,7 @@ class SimSlamToolbox:
             and prev.turn_to(truth_world) < 0.02
         )
         spoiled = est.distance_to(truth) > _MATCH_WINDOW_M or est.turn_to(truth) > _MATCH_WINDOW_RAD
-        nid = g.nodes[-1].id + 1 if g.nodes else 0
+        nid = self._new_id()
         g.nodes.append(SimNode(nid, est, truth_world, phantom=phantom, spoiled=spoiled))
         g.last_node_odom = odom
         if self._first_scan_pending:
@@ -408,6 +337,11 @@ class SimSlamToolbox:
             self._log("info", "localization mode: /initialpose subscribed, save_map removed")
         elif not localization and self.mode == "localization":
             self.initialpose_subscribed = False
+            if self._loc_buffer:
+                # toggleMode(false): clearLocalizationBuffer also clears the last scan, so the next
+                # scan becomes a node (Mapper.cpp ClearLocalizationBuffer, HasMovedEnough)
+                self._loc_buffer.clear()
+                self._graph.last_node_odom = None
             self._log("info", "mapping mode")
         self.mode = "localization" if localization else "mapping"
 
@@ -423,14 +357,29 @@ class SimSlamToolbox:
         """The simulator has no topics; the runner keeps the last record."""
         self.last_status = record
 
-    def graph_size(self) -> GraphSize:
-        """Node count (graph_visualization markers on the real node)."""
-        self._alive("graph_visualization")
-        return GraphSize(len(self._graph.nodes))
+    def graph_markers(self) -> list[GraphMarker] | None:
+        """What publishGraph() would publish now (None: an empty graph publishes nothing); see slamview."""
+        if self.dead:
+            return None
+        nodes = self._graph.nodes
+        loc = list(self._loc_buffer)
+        if not nodes and not loc:
+            return None
+        out = [GraphMarker("", 0, 0, DELETEALL)]
+        out += [GraphMarker(NODES_NS, n.id, SPHERE, ADD, 0.0) for n in nodes]
+        out += [GraphMarker(NODES_NS, n.id, SPHERE, ADD, 1.0) for n in loc]
+        # the sim's edges: the chain of sequential scans (no loop closures modelled), localization
+        # vertices linked to the vertex before them
+        out.append(GraphMarker(EDGES_NS, 0, LINE_LIST, ADD, 0.0, 2 * max(0, len(nodes) - 1)))
+        out.append(GraphMarker(EDGES_NS, 1, LINE_LIST, ADD, 1.0, 2 * len(loc)))
+        return out
 
     def deserialize_map(self, filename: str, match_type: MatchType, pose: Pose) -> None:
         """Load a pair; a failure is only logged (the node keeps its scratch graph)."""
         self._alive("deserialize_map")
+        if self.deserialize_stall_s > 0:
+            stall, self.deserialize_stall_s = self.deserialize_stall_s, 0.0
+            self._stall(stall)
         processing: Literal["mapping", "localization"] = (
             "localization" if match_type == MatchType.LOCALIZE_AT_POSE else "mapping"
         )
@@ -444,6 +393,8 @@ class SimSlamToolbox:
             self._log("error", f"failed to load pose graph: {exc}")
             return False
         self._graph = _Graph(loaded.nodes, loaded.origin)
+        self._loc_buffer.clear()
+        self._next_id = 0
         self._map_to_odom = _compose(pose, _inverse(self.robot.odom))
         if processing == "localization" and self.node == "map_and_localization":
             self.mode = "localization"
@@ -464,37 +415,25 @@ class SimSlamToolbox:
         return 0
 
     def _write(self, filename: str) -> None:
-        p = self.params
         self._saves += 1
-        tag = hashlib.blake2b(f"{id(self)}:{self._saves}:{os.getpid()}".encode(), digest_size=8).digest()
-        g = self._graph
-        head = _header()
-        node_bytes = p.posegraph_node_bytes()
-        pg_file, data_file = graph_files(filename)
-        with Path(pg_file).open("wb") as f:  # in place, like karto: a crash truncates it
-            f.write(head)
-            f.write(struct.pack("<6s8sQddd", _SIM_MAGIC, tag, len(g.nodes), g.origin.x, g.origin.y, g.origin.yaw))
-            for i, n in enumerate(g.nodes):
-                rec = _NODE.pack(n.id, n.phantom, n.spoiled, n.pose.x, n.pose.y, n.pose.yaw, *n.truth.as_list())
-                f.write(rec + _filler(rec, node_bytes - len(rec)))
-                if self.serialize_stall_s > 0 and i == len(g.nodes) // 2:
-                    f.flush()
-                    time.sleep(self.serialize_stall_s)
-                    self.serialize_stall_s = 0.0
-                if self.crash_next_serialize and i >= len(g.nodes) // 2:
-                    f.flush()
-                    self.dead = True
-                    self.crash_next_serialize = False
-                    self._log("fatal", "process died while writing the pose graph")
-                    raise SlamError("/slam_toolbox/serialize_map: no answer (the node died)")
-            f.write(bytes(p.grid_bytes()))
-        dnode = p.data_node_bytes()
-        with Path(data_file).open("wb") as f:
-            f.write(head)
-            f.write(struct.pack("<8sQ", tag, len(g.nodes)))
-            for n in g.nodes:
-                rec = struct.pack("<Iddd", n.id, n.pose.x, n.pose.y, n.pose.yaw)
-                f.write(rec + _filler(rec + b"scan", dnode - len(rec)))
+        tag = hashlib.blake2b(
+            f"{id(self)}:{self.incarnation}:{self._saves}:{os.getpid()}".encode(), digest_size=8
+        ).digest()
+        half = len(self._graph.nodes) // 2
+
+        def half_way(i: int, f: IO[bytes]) -> None:
+            if self.serialize_stall_s > 0 and i == half:
+                f.flush()
+                stall, self.serialize_stall_s = self.serialize_stall_s, 0.0
+                self._stall(stall)
+            if self.crash_next_serialize and i >= half:
+                f.flush()
+                self.crash_next_serialize = False
+                self._log("fatal", "while writing the pose graph:")
+                self.kill()
+                raise SlamError("/slam_toolbox/serialize_map: no answer (the node died)")
+
+        write_graph(filename, self._graph.nodes, self._graph.origin, tag, self.params, after_node=half_way)
 
     def save_map(self, name: str) -> int:
         """map_saver_cli -f NAME: PGM + YAML with free_thresh 0.25 (the map_saver trap, kept on purpose)."""

@@ -1,7 +1,9 @@
 """The simulated robot's life in sim time, and the control interface tests and playbooks drive it with.
 
 In ``--sim`` mode the supervisor (or mapper) process runs the simulator itself: a scan every 0.1 s of
-sim time (pose per scan), /map every 5 s, the driver state on change and every second. Sim time runs
+sim time (pose per scan), /map and the graph markers every map_update_interval (5 s), the driver state on
+change and every second, and the node's presence on the ROS graph (its publisher GIDs, watched as the
+rclpy backend watches them: :class:`.slamview.IncarnationWatch`). Sim time runs
 at ``speed`` times wall time (1.0 = real time, 0 = as fast as the CPU allows): the supervisor's timers
 (stood_s, periodic_save_s) run on sim time, systemd's watchdog on wall time, so a day of drives,
 standstills and periodic saves fits into seconds.
@@ -23,11 +25,16 @@ comments; each line starts when the previous one finished). Commands:
     fit auto|VALUE                        force the fit score the node reports (auto = modelled)
     crash-serialize                       the next serialize_map dies half-way (truncated .posegraph)
     stall-serialize SECONDS               the next serialize_map stalls half-way for SECONDS (wall)
+    stall-deserialize SECONDS             the next deserialize_map takes SECONDS (wall)
+    kill-slam                             slam_toolbox dies (no scans, no services, gone from the graph)
+    start-slam                            slam_toolbox starts again, a new process (launch's respawn)
     stop                                  shut the process down as SIGTERM would
 
 A reply is ``{"ok": true, "cmd": "...", ...}`` or ``{"ok": false, "cmd": "...", "error": "..."}``.
 ``--sim-world FILE`` keeps the robot's true pose and plug state across restarts (a real robot stays
 where it is when its supervisor is killed); without it the robot starts where its pose memory says.
+Its optional ``cmd_vel_publishers`` (a list of node names) are other nodes publishing /cmd_vel (the
+mapper's preflight refuses them).
 """
 
 from __future__ import annotations
@@ -46,7 +53,8 @@ from pathlib import Path
 
 from mapkeeper.components.backend import Pose
 from mapkeeper.components.sim import SimRobot, SimSlamToolbox
-from mapkeeper.components.supervisor import DriverState, Event, MapMessage, PoseEstimate
+from mapkeeper.components.slamview import IncarnationWatch, count_graph
+from mapkeeper.components.supervisor import DriverState, Event, GraphMarkers, MapMessage, PoseEstimate, SlamPresence
 from mapkeeper.errors import UsageError
 from mapkeeper.fsutil import atomic_write_text
 
@@ -55,7 +63,6 @@ __all__ = ["SimDrive", "load_world", "parse_scenario"]
 log = logging.getLogger(__name__)
 
 SCAN_PERIOD_S = 0.1
-MAP_PERIOD_S = 5.0
 DRIVER_PERIOD_S = 1.0
 
 _ARGC = {
@@ -73,6 +80,9 @@ _ARGC = {
     "fit": 1,
     "crash-serialize": 0,
     "stall-serialize": 1,
+    "stall-deserialize": 1,
+    "kill-slam": 0,
+    "start-slam": 0,
     "stop": 0,
 }
 
@@ -114,7 +124,12 @@ def load_world(path: Path | None, default: Pose) -> SimRobot:
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
             x, y, yaw = (float(v) for v in data["truth"])
-            return SimRobot(truth=Pose(x, y, yaw), plugged=bool(data.get("plugged", False)))
+            others = data.get("cmd_vel_publishers", [])
+            if not isinstance(others, list) or not all(isinstance(n, str) for n in others):
+                raise TypeError("cmd_vel_publishers must be a list of node names")
+            return SimRobot(
+                truth=Pose(x, y, yaw), plugged=bool(data.get("plugged", False)), cmd_vel_publishers=tuple(others)
+            )
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise UsageError(f"not a sim world file: {exc}", path=path) from exc
     return SimRobot(truth=default)
@@ -166,7 +181,10 @@ class SimDrive:
         self._clients: list[_Client] = []
         self._motion: _Motion | None = None
         self._waits: list[tuple[float, _Client, str]] = []
-        self._next_map = start_t + MAP_PERIOD_S
+        self._map_period = node.params.map_update_interval
+        self._next_map = start_t + self._map_period
+        self._watch = IncarnationWatch()
+        self._watch.update(node.publisher_gids())
         self._next_driver = start_t
         self._driver_key: tuple[bool, bool] | None = None
         self._next_wall = time.monotonic()
@@ -250,12 +268,20 @@ class SimDrive:
             if self.t >= m.until - 1e-9:
                 self._motion = None
                 self._reply(m.client, {"ok": True, "cmd": "drive"})
+        change = self._watch.update(self.node.publisher_gids())
+        if change is not None:
+            out.append(SlamPresence(self.t, change, f"process {self.node.incarnation}"))
         r = self.node.process_scan()
         if r is not None:
             out.append(PoseEstimate(self.t, r[0], r[1]))
         if self.t >= self._next_map:
-            self._next_map += MAP_PERIOD_S
-            out.append(MapMessage(self.t))
+            self._next_map += self._map_period
+            if not self.node.dead:
+                out.append(MapMessage(self.t))
+            markers = self.node.graph_markers()
+            if markers is not None:
+                n = count_graph(markers)
+                out.append(GraphMarkers(self.t, n.nodes, n.localization, self.t))
         key = (self.robot.enabled, self.robot.plugged)
         if key != self._driver_key or self.t >= self._next_driver:
             self._driver_key = key
@@ -278,8 +304,13 @@ class SimDrive:
         if key == self._world_key and not force:
             return
         self._world_key = key
-        record = {"truth": [tr.x, tr.y, tr.yaw], "plugged": self.robot.plugged}
-        atomic_write_text(self._world_file, json.dumps(record) + "\n", durable=False)
+        record: dict[str, object] = {"truth": [tr.x, tr.y, tr.yaw], "plugged": self.robot.plugged}
+        if self.robot.cmd_vel_publishers:
+            record["cmd_vel_publishers"] = list(self.robot.cmd_vel_publishers)
+        try:
+            atomic_write_text(self._world_file, json.dumps(record) + "\n", durable=False)
+        except OSError as exc:
+            log.warning("%s: sim world not written: %s", self._world_file, exc.strerror or exc)
 
     # ---------------------------------------------------------------------------------------- control
 
@@ -342,7 +373,8 @@ class SimDrive:
     def _command(self, c: _Client, line: str) -> None:
         try:
             cmd, args = _parse(line)
-            nums = [float(a) for a in args] if cmd in ("drive", "wait", "speed", "kidnap", "stall-serialize") else []
+            numeric = ("drive", "wait", "speed", "kidnap", "stall-serialize", "stall-deserialize")
+            nums = [float(a) for a in args] if cmd in numeric else []
         except ValueError as exc:
             self._reply(c, {"ok": False, "cmd": line, "error": str(exc)})
             return
@@ -380,6 +412,15 @@ class SimDrive:
             self.node.crash_next_serialize = True
         elif cmd == "stall-serialize":
             self.node.serialize_stall_s = max(0.0, nums[0])
+        elif cmd == "stall-deserialize":
+            self.node.deserialize_stall_s = max(0.0, nums[0])
+        elif cmd == "kill-slam":
+            self.node.kill()
+        elif cmd == "start-slam":
+            if not self.node.dead:
+                self._reply(c, {"ok": False, "cmd": line, "error": "slam_toolbox is running: kill-slam first"})
+                return
+            self.node.start()
         elif cmd == "stop":
             self.stop_requested = True
         elif cmd == "drive":
@@ -407,7 +448,9 @@ class SimDrive:
             "truth": [round(tr.x, 3), round(tr.y, 3), round(math.degrees(tr.yaw), 1)],
             "node_mode": n.mode,
             "node_dead": n.dead,
+            "node_process": n.incarnation,
             "nodes": len(n.nodes),
+            "localization_vertices": len(n.localization_vertices),
             "phantom_nodes": sum(1 for x in n.nodes if x.phantom),
             "spoiled_nodes": sum(1 for x in n.nodes if x.spoiled),
             "ignored_initial_poses": n.ignored_initial_poses,

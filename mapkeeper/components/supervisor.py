@@ -10,39 +10,51 @@ slam_toolbox 2.6.10 traps in FIELD_NOTES.md:
   mode call the kept graph is loaded with deserialize_map(match_type 3 LOCALIZE_AT_POSE, start pose);
   ``seed`` = the node loaded map_file_name + map_start_pose itself at launch (its first scan already
   became a permanent node), the supervisor only makes the mode call. Either way the running graph is
-  checked before it is trusted: a failed load leaves a scratch graph of a node or two.
+  checked before it is trusted: a failed load leaves a scratch graph of a node or two. The check is the
+  first graph_visualization message *built after* the load returned (:class:`GraphMarkers`, its
+  ``published`` time), counting permanent node markers only (:func:`.slamview.count_graph`); none within
+  ``graph_wait_s`` is a failed load too (an empty graph publishes no markers at all).
+- A new slam_toolbox (:class:`SlamPresence` ``restarted``: launch respawned a node that died) starts in
+  mapping with an empty graph, whatever the old one had. The supervisor forgets what it knew (mode,
+  graph, confirmation, unsaved motion) and runs the safe start again, whatever the start order:
+  localization first, then deserialize_map of the kept graph at the last confirmed pose (in seed order
+  the respawned node has loaded the graph at the launch file's stale start pose, and deserializing
+  replaces that graph). While the node is ``gone`` nothing is asked of it.
 - Mapping only while the pose is confirmed (fit >= confirm_fit, lost below lost_fit) and the robot is
   not plugged in (charger or stand: spinning wheels put phantom nodes into the graph); back to
   localization the moment either stops being true.
 - Saves only in mapping mode (in localization serialize_map writes nothing yet answers 0): after a drive
   (wheels were on, are off, the robot stood longer than ``stood_s``) and every ``periodic_save_s`` while
   mapping. Both only when the graph can have changed since the last save (mapping while driving), so an
-  idle robot does not push good versions out of the history.
+  idle robot does not push good versions out of the history. A save that failed for a reason outside
+  the graph (a full disk, the store locked, slam_toolbox not answering: ``SaveResult.transient``) is tried
+  again every ``save_retry_s``; a guard's refusal of the graph itself waits for the next drive.
 - The pose is remembered while confirmed, throttled (not on every scan).
 - Nothing on the hot path: a pose per scan (10 Hz) is a few float operations, /map every 5 s is counted
   and ignored.
 
 The runner (:mod:`.runner`) executes the returned actions against a backend and the store and feeds the
-results back as events (:class:`ModeResult`, :class:`GraphResult`, :class:`SaveResult`).
+results back as events (:class:`ModeResult`, :class:`LoadResult`, :class:`SaveResult`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 from mapkeeper.components.backend import Pose
 
-# The records live in .messages; they are re-exported here, so callers may import them from either.
+# The records live in .messages and the rules' numbers in .policy; they are re-exported here, so callers
+# may import them from either.
 from mapkeeper.components.messages import (
     Action,
     Boot,
-    CheckGraph,
     DriverState,
     Event,
-    GraphResult,
+    GraphMarkers,
     LoadGraph,
+    LoadResult,
     Log,
     MapMessage,
     ModeResult,
@@ -56,21 +68,20 @@ from mapkeeper.components.messages import (
     SaveWhy,
     SetMode,
     Shutdown,
+    SlamPresence,
     Stopped,
     Tick,
 )
-
-if TYPE_CHECKING:
-    from mapkeeper.schema.models import RobotSpec
+from mapkeeper.components.policy import Policy
 
 __all__ = [
     "Action",
     "Boot",
-    "CheckGraph",
     "DriverState",
     "Event",
-    "GraphResult",
+    "GraphMarkers",
     "LoadGraph",
+    "LoadResult",
     "Log",
     "MapMessage",
     "ModeResult",
@@ -84,6 +95,7 @@ __all__ = [
     "SaveResult",
     "SetMode",
     "Shutdown",
+    "SlamPresence",
     "Stopped",
     "Supervisor",
     "Tick",
@@ -92,43 +104,6 @@ __all__ = [
 _STILL_M = 1e-3
 _STILL_RAD = 1e-3
 """Pose changes below these are numerical noise of a standing robot, not driving."""
-
-
-@dataclass(frozen=True)
-class Policy:
-    """The supervisor's rules as numbers, from the spec's ``slam`` and ``keeping`` sections."""
-
-    start_order: Literal["safe", "seed"] = "safe"
-    confirm_fit: float = 0.7
-    lost_fit: float = 0.5
-    save_after_drive: bool = True
-    stood_s: float = 5.0
-    periodic_save_s: float = 600.0
-    retry_s: float = 2.0
-    """Retry a failed mode call after this many seconds."""
-    reload_retry_s: float = 60.0
-    """Retry loading (safe) or checking (seed) the kept graph after this many seconds."""
-    min_loaded_nodes: int = 2
-    """A running graph with fewer nodes is a scratch map (a failed load), never the kept one."""
-    pose_write_move_m: float = 0.05
-    pose_write_turn_rad: float = 0.05
-    pose_write_interval_s: float = 1.0
-    status_period_s: float = 2.0
-    max_step_m: float = 0.5
-    """A pose jump larger than this between two scans is a relocalization, not driving."""
-
-    @classmethod
-    def from_spec(cls, spec: RobotSpec) -> Policy:
-        """The policy a robot's spec asks for."""
-        k = spec.keeping
-        return cls(
-            start_order=spec.slam.start_order,
-            confirm_fit=float(k.mapping.confirm_fit),
-            lost_fit=float(k.mapping.lost_fit),
-            save_after_drive=k.save_after_drive.enabled,
-            stood_s=float(k.save_after_drive.stood_s),
-            periodic_save_s=float(k.periodic_save_s),
-        )
 
 
 # ----------------------------------------------------------------------------------------------- core
@@ -140,6 +115,15 @@ class _LastSave:
     why: SaveWhy
     ok: bool
     detail: str
+
+
+@dataclass(frozen=True)
+class _GraphWait:
+    """Waiting for a graph_visualization message built at or after ``since``, until ``deadline``."""
+
+    since: float
+    deadline: float
+    what: str
 
 
 @dataclass
@@ -161,15 +145,26 @@ class Supervisor:
     map_messages: int = 0
     work: int = 0
     """Number of events that produced any action: the hot path must not move it."""
+    slam_running: bool | None = None
+    """Whether slam_toolbox is on the ROS graph (None: not seen yet, assumed there)."""
+    restarts: int = 0
+    """New slam_toolbox processes seen since boot."""
     _kept_graph: str = ""
     _start_pose: Pose = field(default_factory=lambda: Pose(0.0, 0.0, 0.0))
     _start_source: str = "default"
     _pending_mode: bool | None = None
     _mode_retry_at: float = 0.0
+    _need_graph: bool = False
+    """The kept graph must be (re)established once the node is in localization (boot, restart)."""
+    _reload: bool = False
+    """Load with deserialize_map even in seed order (after a restart)."""
     _graph_busy: bool = False
+    _graph_wait: _GraphWait | None = None
     _graph_retry_at: float = math.inf
     _graph_nodes: int | None = None
+    _last_confirmed: Pose | None = None
     _save_busy: bool = False
+    _save_retry_at: float | None = None
     _dirty: bool = False
     _driven_m: float = 0.0
     _turned_rad: float = 0.0
@@ -184,6 +179,12 @@ class Supervisor:
     _summary: str = ""
     _now: float = 0.0
     _give_up: bool = False
+    _retry_why: SaveWhy = "after a drive"
+
+    @property
+    def waiting_for_graph(self) -> bool:
+        """True while a graph_visualization message built after the load (or launch) is awaited."""
+        return self._graph_wait is not None
 
     # ------------------------------------------------------------------------------------------ entry
 
@@ -196,6 +197,8 @@ class Supervisor:
         elif isinstance(event, MapMessage):
             self.map_messages += 1
             return out
+        elif isinstance(event, GraphMarkers):
+            self._on_markers(event, out)
         elif isinstance(event, Tick):
             pass  # time itself is the news: standing time, periodic saves, retries, status (in _decide)
         elif isinstance(event, DriverState):
@@ -206,8 +209,10 @@ class Supervisor:
             self.confirmed = False
         elif isinstance(event, ModeResult):
             self._on_mode_result(event, out)
-        elif isinstance(event, GraphResult):
-            self._on_graph_result(event, out)
+        elif isinstance(event, LoadResult):
+            self._on_load_result(event, out)
+        elif isinstance(event, SlamPresence):
+            self._on_presence(event, out)
         elif isinstance(event, SaveResult):
             self._on_save_result(event, out)
         elif isinstance(event, Boot):
@@ -225,6 +230,7 @@ class Supervisor:
         self._kept_graph = ev.kept_graph
         self._start_pose = ev.start_pose
         self._start_source = ev.start_source
+        self._need_graph = True
         self.state = "starting"
         p = ev.start_pose
         out.append(
@@ -257,6 +263,8 @@ class Supervisor:
             if self.confirmed:
                 out.append(Log("warning", f"pose lost (fit {ev.fit:.2f} < {self.policy.lost_fit})"))
             self.confirmed = False
+        if self.confirmed:
+            self._last_confirmed = ev.pose
         if self.confirmed and self._pose_due(ev.pose, ev.now):
             self._pose_written = ev.pose
             self._pose_written_t = ev.now
@@ -311,49 +319,126 @@ class Supervisor:
         if ev.localization and not self.ready_sent:
             self.ready_sent = True
             out.append(Ready())
-            if not self.stopping:
-                self._start_graph(ev.now, out)
+        if ev.localization and self._need_graph and not self.stopping:
+            self._start_graph(ev.now, out)
 
     def _start_graph(self, now: float, out: list[Action]) -> None:
+        self._need_graph = False
         self._graph_busy = True
         self.state = "loading"
-        if self.policy.start_order == "safe":
+        if self.policy.start_order == "safe" or self._reload:
             out.append(LoadGraph(self._kept_graph, self._start_pose))
         else:
-            out.append(CheckGraph())
+            # the node loaded map_file_name at launch: any message it builds from now on shows that graph
+            self._graph_wait = _GraphWait(now, now + self.policy.graph_wait_s, "the graph loaded at launch")
 
-    def _on_graph_result(self, ev: GraphResult, out: list[Action]) -> None:
-        self._graph_busy = False
-        self._graph_nodes = ev.nodes
-        too_small = ev.nodes is not None and ev.nodes < self.policy.min_loaded_nodes
-        if ev.ok and not too_small:
-            self.graph_ok = True
-            self._graph_retry_at = math.inf
-            self.state = "placing"
-            n = "unknown" if ev.nodes is None else str(ev.nodes)
-            out.append(Log("info", f"kept graph running ({n} nodes); waiting for the scan to confirm the pose"))
+    def _on_load_result(self, ev: LoadResult, out: list[Action]) -> None:
+        if not self._graph_busy:
+            return  # a restart in between made this load void
+        if not ev.ok:
+            self._graph_failed(ev.now, ev.error, out)
             return
+        self._graph_wait = _GraphWait(ev.now, ev.now + self.policy.graph_wait_s, "the load")
+
+    def _on_markers(self, ev: GraphMarkers, out: list[Action]) -> None:
+        if self._graph_nodes != ev.nodes:
+            self._graph_nodes = ev.nodes
+        wait = self._graph_wait
+        if wait is None or ev.published < wait.since:
+            return  # built before the load: it cannot tell whether the load worked
+        self._graph_wait = None
+        self._graph_busy = False
+        if ev.nodes < self.policy.min_loaded_nodes:
+            self._graph_failed(
+                ev.now,
+                f"the running graph has {ev.nodes} node(s) after {wait.what}: the load failed and the node maps "
+                "from scratch",
+                out,
+            )
+            return
+        self._reload = False
+        self.graph_ok = True
+        self._graph_retry_at = math.inf
+        self.state = "placing"
+        out.append(Log("info", f"kept graph running ({ev.nodes} nodes); waiting for the scan to confirm the pose"))
+
+    def _graph_failed(self, now: float, why: str, out: list[Action]) -> None:
+        self._graph_busy = False
+        self._graph_wait = None
         self.graph_ok = False
         self.confirmed = False
         self.state = "no map"
-        self._graph_retry_at = ev.now + self.policy.reload_retry_s
-        why = ev.error or f"the running graph has {ev.nodes} node(s): the load failed and the node maps from scratch"
+        self._graph_retry_at = now + self.policy.reload_retry_s
         out.append(Log("error", f"kept graph not running: {why}; no mapping, no saves, no pose memory"))
+
+    def _on_presence(self, ev: SlamPresence, out: list[Action]) -> None:
+        detail = f" ({ev.detail})" if ev.detail else ""
+        if ev.change == "gone":
+            self.slam_running = False
+            self.confirmed = False
+            self.mode = "unknown"  # asked again once it is back
+            self.state = "slam_toolbox gone"
+            out.append(Log("error", f"slam_toolbox left the ROS graph{detail}: no mapping, no saves until it is back"))
+            return
+        self.slam_running = True
+        if ev.change == "back":
+            out.append(Log("warning", f"slam_toolbox is back (the same node){detail}"))
+            if self.state == "slam_toolbox gone":
+                self.state = "placing" if self.graph_ok else "starting"
+            return
+        self.restarts += 1
+        if self._last_confirmed is not None:
+            self._start_pose = self._last_confirmed
+            self._start_source = "the last confirmed pose before the restart"
+        p = self._start_pose
+        unsaved = " (what was mapped since the last save is lost with the old node)" if self._dirty else ""
+        out.append(
+            Log(
+                "warning",
+                f"slam_toolbox restarted (a new node on the ROS graph{detail}){unsaved}: safe start again: "
+                f"localization first, then the kept graph at x {p.x:.3f} y {p.y:.3f} "
+                f"yaw {math.degrees(p.yaw):.1f} deg ({self._start_source})",
+            )
+        )
+        self.mode = "unknown"
+        self.graph_ok = False
+        self.confirmed = False
+        self._graph_busy = False
+        self._graph_wait = None
+        self._graph_retry_at = math.inf
+        self._need_graph = True
+        self._reload = True
+        self._mode_retry_at = ev.now
+        self._give_up = False
+        self._dirty = False
+        self._driven_m = 0.0
+        self._turned_rad = 0.0
+        self._prev_mapping_pose = None
+        self._stood_since = None
+        self._save_retry_at = None
+        self.state = "starting"
 
     def _on_save_result(self, ev: SaveResult, out: list[Action]) -> None:
         self._save_busy = False
         self._last_save = _LastSave(ev.now, ev.why, ev.ok, ev.detail)
         self._periodic_from = ev.now
+        self._save_retry_at = None
         if ev.ok:
             self._dirty = False
             self._driven_m = 0.0
             self._turned_rad = 0.0
             self._stood_since = None
             out.append(Log("info", f"map kept ({ev.why}): {ev.detail}"))
-        else:
-            # not again for the same standstill: the next drive or the next period retries
-            self._stood_since = None
-            out.append(Log("error", f"map NOT kept ({ev.why}): {ev.detail}"))
+            return
+        # not again for the same standstill: the next drive or the next period retries, and a failure
+        # outside the graph (disk full, store locked) is tried again after save_retry_s
+        self._stood_since = None
+        again = ""
+        if ev.transient:
+            self._save_retry_at = ev.now + self.policy.save_retry_s
+            self._retry_why = ev.why
+            again = f"; the kept map is unchanged, trying again in {self.policy.save_retry_s:.0f} s"
+        out.append(Log("error", f"map NOT kept ({ev.why}): {ev.detail}{again}"))
 
     def _on_shutdown(self, out: list[Action]) -> None:
         if self.stopping:
@@ -379,9 +464,19 @@ class Supervisor:
 
     def _decide(self, out: list[Action]) -> None:
         now = self._now
-        busy = self._pending_mode is not None or self._save_busy or self._graph_busy
         if self.state == "booting":
             return
+        wait = self._graph_wait
+        if wait is not None and now >= wait.deadline:
+            self._graph_failed(
+                now,
+                f"no graph_visualization message within {self.policy.graph_wait_s:.0f} s after {wait.what}: the "
+                "graph is empty or slam_toolbox does not publish it",
+                out,
+            )
+        busy = self._pending_mode is not None or self._save_busy or self._graph_busy
+        if self.slam_running is False:
+            busy = True  # nothing to ask of a node that is not there
         if not busy:
             want_loc = not self.ready_sent or not self._want_mapping()
             current_loc = self.mode == "localization"
@@ -392,7 +487,13 @@ class Supervisor:
                 self._pending_mode = want_loc
                 out.append(SetMode(localization=want_loc))
                 busy = True
-        if not busy and not self.stopping and not self.graph_ok and self.ready_sent and now >= self._graph_retry_at:
+        if (
+            not busy
+            and not self.stopping
+            and not self.graph_ok
+            and self.mode == "localization"
+            and (self._need_graph or now >= self._graph_retry_at)
+        ):
             self._start_graph(now, out)
             busy = True
         if not busy and not self.stopping and self.mode == "mapping":
@@ -400,7 +501,11 @@ class Supervisor:
             if due is not None:
                 self._save_busy = True
                 out.append(Save(due, round(self._driven_m, 3), round(self._turned_rad, 3)))
-        if self.stopping and self._pending_mode is None and (self.mode == "localization" or self._give_up):
+        if (
+            self.stopping
+            and self._pending_mode is None
+            and (self.mode == "localization" or self._give_up or self.slam_running is False)
+        ):
             self._emit_status(out, force=True)
             out.append(Stopped())
             return
@@ -411,6 +516,9 @@ class Supervisor:
         if not self._dirty:
             return None
         p = self.policy
+        if self._save_retry_at is not None and now >= self._save_retry_at:
+            self._save_retry_at = None
+            return self._retry_why
         if (
             p.save_after_drive
             and not self.enabled
@@ -423,7 +531,7 @@ class Supervisor:
         return None
 
     def _update_state(self) -> None:
-        if self.stopping or self.state in ("booting", "starting", "loading", "no map"):
+        if self.stopping or self.state in ("booting", "starting", "loading", "no map", "slam_toolbox gone"):
             return
         if self.confirmed:
             self.state = "ready"
@@ -458,6 +566,7 @@ class Supervisor:
             "enabled": self.enabled,
             "graph_nodes": self._graph_nodes,
             "start": self._start_source,
+            "slam_restarts": self.restarts,
             "last_save": last,
             "save_pending": pending,
         }

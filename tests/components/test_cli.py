@@ -4,8 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+import yaml
+
 from tests.components.conftest import store_of, write_spec
-from tests.helpers import build_file_tree, run_cli
+from tests.helpers import REPO, build_file_tree, run_cli
 
 DAY = """\
 # a short drive, then stop as SIGTERM would
@@ -48,3 +51,41 @@ def test_a_control_socket_in_a_missing_folder_is_a_usage_error(tmp_path: Path, m
     r = run_cli("supervise", "--spec", spec, "--control", tmp_path / "no" / "ctl.sock")
     assert r.code == 2
     assert "cannot create the control socket" in r.err and "Traceback" not in r.err
+
+
+def without_ros(tmp_path: Path, maps_dir: Path) -> tuple[Path, dict[str, str]]:
+    """A spec asking for the ROS 2 backend, and an environment in which rclpy cannot be imported."""
+    spec = write_spec(tmp_path, maps_dir)
+    doc = yaml.safe_load(spec.read_text())
+    doc["services"]["supervisor_backend"] = "ros2"
+    spec.write_text(yaml.safe_dump(doc, sort_keys=False))
+    # a shell that sourced ROS puts its site-packages on PYTHONPATH: run with this checkout only
+    return spec, {"PYTHONPATH": str(REPO), "AMENT_PREFIX_PATH": "", "MAPKEEPER_SYSTEMCTL": "true"}
+
+
+@pytest.mark.parametrize("verb", ["supervise", "mapper"])
+def test_without_ros2_the_rclpy_backend_says_what_to_do(tmp_path: Path, maps_dir: Path, verb: str) -> None:
+    """Issue 13.3: no ModuleNotFoundError traceback but exit 2, how to source ROS 2, or --sim."""
+    spec, env = without_ros(tmp_path, maps_dir)
+    before = sorted(p.relative_to(maps_dir) for p in maps_dir.rglob("*"))
+    r = run_cli(verb, "--spec", spec, "--maps-dir", maps_dir, env=env, timeout=60)
+    assert r.code == 2, r.err
+    assert "Traceback" not in r.err
+    assert "the ROS 2 backend needs rclpy" in r.err
+    assert "source /opt/ros/humble/setup.bash" in r.err and "--sim" in r.err
+    assert sorted(p.relative_to(maps_dir) for p in maps_dir.rglob("*")) == before, "nothing written"
+
+
+def test_supervise_on_an_empty_store_says_how_to_get_a_first_map(tmp_path: Path) -> None:
+    """Issue 13.3: it keeps slam_toolbox in localization, says how to make or install the first map."""
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    spec = write_spec(tmp_path, maps)
+    build_file_tree(tmp_path, {"idle.txt": "speed 0\nwait 70\nstop\n"})
+    r = run_cli("supervise", "--spec", spec, "--sim", "--maps-dir", maps, "--scenario", tmp_path / "idle.txt")
+    assert r.code == 0, r.err
+    [hint] = [ln for ln in r.err.splitlines() if "no kept map in" in ln]
+    assert "`mapkeeper mapper`" in hint and "`mapkeeper maps install-first NAME`" in hint
+    tried = [ln for ln in r.err.splitlines() if "kept graph not running: no kept graph" in ln]
+    assert len(tried) >= 2, "tried again later (the first map may be installed meanwhile)"
+    assert "Traceback" not in r.err

@@ -98,6 +98,25 @@ def test_a_day_of_the_robot(tmp_path: Path, maps_dir: Path) -> None:
         truth = p.sim()["truth"]
         assert abs(remembered.x - truth[0]) < 0.02 and abs(remembered.y - truth[1]) < 0.02
 
+        # slam_toolbox dies in the middle of a drive and launch respawns it (issue 10.6): the supervisor sees
+        # a new node, puts it in localization, loads the kept graph at the last confirmed pose, maps again
+        p.run("enable", "drive 0.2 0 3", "kill-slam", "drive 0.2 0 0.5", "disable")
+        assert p.wait_status(lambda s: s["state"] == "slam_toolbox gone", "the node noticed gone")["mapping"] is False
+        v_before_crash = store.kept_version()
+        n_before_crash = kept_nodes(store)
+        p.run("wait 2", "start-slam")
+        st = p.wait_status(lambda s: s["mapping"] is True and s["slam_restarts"] == 1, "mapping on the new node")
+        assert st["start"] == "the last confirmed pose before the restart"
+        assert st["graph_nodes"] >= kept_nodes(store), "the kept graph, not the new node's scratch graph"
+        sim = p.sim()
+        assert sim["node_process"] == 2 and sim["spoiled_nodes"] == 0
+        assert store.kept_version() == v_before_crash, "the old node's unsaved drive is not saved from the new one"
+        p.run("enable", "drive 0.2 0 5", "disable", "wait 7")
+        p.wait_for(lambda: store.kept_version() != v_before_crash, what="a save after the respawn")
+        assert p.status()["last_save"]["ok"] is True
+        assert kept_nodes(store) >= n_before_crash + 5, "the drive on the new node grew the kept graph"
+        check_store(store)
+
         # SIGKILL in the middle of a save (the graph half-written into staging): the store is intact
         p.run("enable", "drive 0.2 0 3", "disable", "stall-serialize 120")
         pending = p.send("wait 7")

@@ -128,3 +128,42 @@ def test_the_first_map_passes_the_same_guards_as_every_save(tmp_path: Path, monk
     monkeypatch.setattr(guards, "GUARDS", guards.GUARDS[:-1])
     first = save_first_map(store, node)
     assert first.original and first.installed and store.verify() == []
+
+
+def test_preflight_refuses_other_cmd_vel_publishers_naming_them(tmp_path: Path) -> None:
+    """Issue 10.11 (the seed's trap): a second /cmd_vel publisher latches the driver's e-stop."""
+    idle = fake_tool(tmp_path, "idle", "exit 1")
+    problems = preflight(
+        navigation_unit="rosorin-nav",
+        plugged=False,
+        cmd_vel_publishers=["/teleop_twist_keyboard", "/velocity_smoother"],
+        systemctl=str(idle),
+        pgrep=str(idle),
+    )
+    [problem] = problems
+    assert "2 other node(s) publish /cmd_vel (/teleop_twist_keyboard, /velocity_smoother)" in problem
+    assert "e-stop" in problem
+    none = preflight(navigation_unit="x", plugged=False, cmd_vel_publishers=[], systemctl=str(idle), pgrep=str(idle))
+    assert none == []
+
+
+def test_mapper_cli_refuses_when_another_node_publishes_cmd_vel(tmp_path: Path) -> None:
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    spec = write_spec(tmp_path, maps)
+    world = tmp_path / "world.json"
+    world.write_text(json.dumps({"truth": [0.0, 0.0, 0.0], "cmd_vel_publishers": ["/gamepad_teleop"]}))
+    idle = fake_tool(tmp_path, "idle", "exit 1")
+    r = run_cli(
+        "mapper",
+        "--spec",
+        spec,
+        "--sim",
+        "--sim-world",
+        world,
+        env={"MAPKEEPER_SYSTEMCTL": str(idle), "MAPKEEPER_PGREP": str(idle)},
+        timeout=60,
+    )
+    assert r.code == 1, r.err
+    assert "preflight refused" in r.err and "publish /cmd_vel (/gamepad_teleop)" in r.err
+    assert list(maps.iterdir()) == [], "nothing written"

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import itertools
 import logging
 import os
 import signal
 import socket
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from mapkeeper.components.notify import Notifier, setup_logging
-from tests.components.conftest import write_spec
+from tests.components.conftest import store_of, write_spec
 from tests.components.simctl import SimProcess, short_dir
 from tests.helpers import need
 
@@ -155,3 +157,70 @@ def test_logs_go_to_the_journal_only_when_journal_stream_says_so(monkeypatch: py
         root.setLevel(saved[0])
         for h in saved[1]:
             root.addHandler(h)
+
+
+class Datagrams:
+    """Every datagram on the notify socket with its arrival time, read by a thread."""
+
+    def __init__(self, s: socket.socket) -> None:
+        self.items: list[tuple[float, str]] = []
+        self._s = s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self._s.recv(4096).decode()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            now = time.monotonic()
+            self.items.extend((now, line) for line in msg.split("\n"))
+
+    def kicks(self, since: float, until: float) -> list[float]:
+        return [t for t, line in list(self.items) if line == "WATCHDOG=1" and since <= t <= until]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+
+def test_no_watchdog_gap_longer_than_half_watchdogsec_across_a_slow_load(
+    tmp_path: Path, maps_dir: Path, notify_socket: tuple[socket.socket, Path]
+) -> None:
+    """Issue 10.7: a load is a lock wait, a slow deserialize and the wait for the graph markers (3 + 3 + up to
+    5 s here, up to 10 + 5 + 12 s on a robot) against WatchdogSec; the longest gap between two WATCHDOG=1
+    must stay at most half of WatchdogSec. The slow load is the reload after slam_toolbox respawned."""
+    s, path = notify_socket
+    usec = 4_000_000
+    limit = usec / 1e6 / 2.0
+    spec = write_spec(tmp_path, maps_dir)
+    p = SimProcess(
+        "supervise", spec, maps_dir, sock_dir=path.parent, env={"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": str(usec)}
+    )
+    grams = Datagrams(s)
+    try:
+        p.wait_status(lambda st: st["mapping"] is True, "mapping after boot")
+        p.run("stall-deserialize 3", "kill-slam")
+        p.wait_status(lambda st: st["state"] == "slam_toolbox gone", "the node gone")
+        other = store_of(maps_dir)  # a restore holding the store lock while the new node comes up
+        held = contextlib.ExitStack()
+        held.enter_context(other.lock("test: a restore"))
+        t0 = time.monotonic()
+        threading.Timer(3.0, held.close).start()
+        p.cmd("start-slam")
+        p.wait_status(lambda st: st["mapping"] is True and st["slam_restarts"] == 1, "mapping on the new node")
+        t1 = time.monotonic()
+        kicks = grams.kicks(t0 - 1.0, t1)
+    finally:
+        grams.close()
+        p.close()
+    assert t1 - t0 > 6.0, f"the load was not slow ({t1 - t0:.1f} s): the test would prove nothing"
+    gaps = [b - a for a, b in itertools.pairwise(kicks)]
+    worst = max(gaps)
+    print(f"MEASURED watchdog_max_gap_s {worst:.3f} over a {t1 - t0:.1f} s load, WatchdogSec {usec / 1e6:g} s")
+    assert kicks[0] <= t0 and kicks[-1] >= t1 - limit, "kicks cover the whole load"
+    assert worst <= limit, f"{worst:.2f} s without WATCHDOG=1 (limit {limit:g} s): gaps {[round(g, 2) for g in gaps]}"

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from pathlib import Path
 
+import pytest
+
+from mapkeeper.components import runner as runner_module
 from mapkeeper.components.backend import Pose
 from mapkeeper.components.notify import Notifier
 from mapkeeper.components.posememory import read_pose_file
@@ -13,6 +18,8 @@ from mapkeeper.components.simdrive import SimDrive
 from mapkeeper.components.supervisor import Boot, Policy, Supervisor
 from mapkeeper.store import MapStore
 from tests.components.conftest import store_of
+
+GRAPH_SETTLE_S = 6
 
 
 class Rig:
@@ -31,7 +38,9 @@ class Rig:
         return [r for r in self.statuses if r["state"] != "stopping"][-1]
 
     def run(self, *lines: str) -> Runner:
-        drive = SimDrive(self.robot, self.node, start_t=1.8e9, speed=0.0, scenario=["speed 0", *lines, "stop"])
+        # the load is confirmed by the next graph marker message (one map_update_interval): then the lines
+        scenario = ["speed 0", f"wait {GRAPH_SETTLE_S}", *lines, "stop"]
+        drive = SimDrive(self.robot, self.node, start_t=1.8e9, speed=0.0, scenario=scenario)
         runner = Runner(
             core=self.core,
             backend=self.node,
@@ -117,7 +126,7 @@ def test_sigterm_during_a_save_lets_it_complete_then_stops(maps_dir: Path) -> No
         rig.node,
         start_t=1.8e9,
         speed=0.0,
-        scenario=["enable", "drive 0.2 0 5", "disable", "wait 8", "wait 600"],
+        scenario=[f"wait {GRAPH_SETTLE_S}", "enable", "drive 0.2 0 5", "disable", "wait 8", "wait 600", "stop"],
     )
     runner = Runner(
         core=rig.core,
@@ -177,3 +186,53 @@ def test_a_corrupt_kept_graph_never_maps_saves_or_rewrites_the_pose(tmp_path: Pa
     assert rig.node.mode == "localization"
     assert not (maps / "last_pose.json").exists()
     assert not (maps / "history").exists() or not any((maps / "history").glob("2*")), "nothing saved"
+
+
+def test_a_killed_slam_toolbox_is_noticed_and_its_successor_gets_the_kept_graph(maps_dir: Path) -> None:
+    """Issue 10.6: the node dies in the middle of a drive; launch's respawn starts a new one (mapping, an empty
+    graph); the supervisor notices (new publisher GID), runs the safe start again, keeps mapping, saves."""
+    rig = Rig(maps_dir)
+    kept = len(read_graph(maps_dir / "room", SimParams()).nodes)
+    before = rig.store.kept_version()
+    runner = rig.run(
+        "enable",
+        "drive 0.2 0 5",  # mapped with the first node, never saved: lost with it
+        "kill-slam",
+        "wait 2",
+        "start-slam",
+        "wait 8",
+        "drive 0.2 0 5",
+        "disable",
+        "wait 8",
+    )
+    states = [r["state"] for r in rig.statuses]
+    assert "slam_toolbox gone" in states
+    assert rig.core.restarts == 1
+    assert rig.node.incarnation == 2
+    assert rig.node.calls.count("deserialize_map") == 2, "the kept graph loaded into each process"
+    assert rig.node.calls[rig.node.calls.index("deserialize_map", 1) - 1] == "set_localization_mode"
+    last = runner.last_status["last_save"]
+    assert isinstance(last, dict) and last["ok"] is True, last
+    v = rig.store.kept_version()
+    assert v is not None and v != before and v.why == "after a drive"
+    saved = read_graph(maps_dir / "room", SimParams()).nodes
+    assert len(saved) == kept + 5, "the kept graph and the drive after the restart: no scratch graph"
+    assert not any(n.spoiled for n in saved)
+    assert 0.9 < v.driven_m < 1.1, "only the motion mapped by the new node counts"
+
+
+def test_a_load_waits_for_the_store_lock_a_bounded_time(maps_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(runner_module, "LOAD_LOCK_WAIT_S", 1.0)
+    other = store_of(maps_dir)  # another writer's lock (a StoreLock is re-entrant within one object)
+    rig = Rig(maps_dir, Policy(reload_retry_s=30.0))
+    with other.lock("test: a restore"):
+        rig.run("wait 1")
+    assert "deserialize_map" not in rig.node.calls
+    assert rig.settled()["state"] == "no map"
+    # released while the load waits for it: the load goes ahead
+    rig2 = Rig(maps_dir)
+    held = contextlib.ExitStack()
+    held.enter_context(other.lock("test: a restore"))
+    threading.Timer(0.3, held.close).start()
+    rig2.run("wait 1")
+    assert rig2.node.calls.count("deserialize_map") == 1 and rig2.settled()["mapping"] is True

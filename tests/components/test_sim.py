@@ -10,6 +10,17 @@ import pytest
 from mapkeeper.components.backend import MatchType, Pose
 from mapkeeper.components.fit import MapIndex, scan_fit
 from mapkeeper.components.sim import ARCHIVE_SIGNATURE, SimGraphError, SimParams, SimRobot, SimSlamToolbox, read_graph
+from mapkeeper.components.slamview import (
+    ADD,
+    DELETEALL,
+    EDGES_NS,
+    LINE_LIST,
+    NODES_NS,
+    SPHERE,
+    GraphCount,
+    IncarnationWatch,
+    count_graph,
+)
 from mapkeeper.errors import SlamError
 
 SEED_POSEGRAPH = 4016097
@@ -122,7 +133,7 @@ def test_a_failed_deserialize_only_logs_and_leaves_a_tiny_scratch_graph(tmp_path
     node.set_localization_mode(True)
     node.deserialize_map(str(tmp_path / "missing"), MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
     assert any("failed to load" in line for line in node.logs)
-    assert node.graph_size().nodes == 1, "the node's first scan: a scratch graph"
+    assert count_graph(node.graph_markers() or []).nodes == 1, "the node's first scan: a scratch graph"
 
 
 def test_a_truncated_or_mismatched_pair_does_not_load(tmp_path: Path) -> None:
@@ -250,3 +261,88 @@ def test_params_come_from_the_spec_like_slam_yaml() -> None:
     stale = loaded.spec.model_copy(update={"slam": without.spec.slam})
     with pytest.raises(RuntimeError, match="not loaded through"):
         SimParams.from_spec(stale)
+
+
+# ------------------------------------------------------------------ graph markers, restarts (issue 10.5, 10.6)
+
+
+def test_graph_markers_have_upstreams_shape() -> None:
+    """loop_closure_assistant.cpp publishGraph 149-265: DELETEALL, a SPHERE per vertex (ns slam_toolbox, id =
+    vertex id), two LINE_LISTs (ns slam_toolbox_edges, ids 0 and 1); nothing at all for an empty graph."""
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    drive(node, 0.2, 0.0, 5.0)
+    markers = node.graph_markers()
+    assert markers is not None
+    assert markers[0].action == DELETEALL
+    spheres = markers[1:-2]
+    assert [(m.ns, m.type, m.action, m.color_g) for m in spheres] == [(NODES_NS, SPHERE, ADD, 0.0)] * len(node.nodes)
+    assert [m.id for m in spheres] == [n.id for n in node.nodes]
+    assert [(m.ns, m.type, m.id) for m in markers[-2:]] == [(EDGES_NS, LINE_LIST, 0), (EDGES_NS, LINE_LIST, 1)]
+    assert markers[-2].points == 2 * (len(node.nodes) - 1)
+    assert len(markers) == len(node.nodes) + 3
+    assert count_graph(markers) == GraphCount(nodes=len(node.nodes), localization=0, markers=len(node.nodes) + 3)
+    node.nodes.clear()
+    assert node.graph_markers() is None, "an empty graph publishes nothing (publishGraph 155-157)"
+
+
+def test_a_one_node_scratch_graph_is_four_markers_and_one_node() -> None:
+    """Issue 10.5: len(markers) read a failed load's one-node graph as 4, above min_loaded_nodes."""
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    markers = node.graph_markers()
+    assert markers is not None and len(markers) == 4
+    assert count_graph(markers).nodes == 1
+
+
+def test_localization_vertices_are_marked_temporary_capped_and_cleared_by_mapping(tmp_path: Path) -> None:
+    """Mapper.cpp AddScanToLocalizationBuffer 2943-2967 (at most scan_buffer_size), loop_closure_assistant.cpp
+    188 (color.g 1 for them), ClearLocalizationBuffer on the switch to mapping (map_and_localization.cpp)."""
+    _, base = make_map(tmp_path, nodes=50)
+    node = SimSlamToolbox(SimRobot(), SimParams(scan_buffer_size=10))
+    node.set_localization_mode(True)
+    node.deserialize_map(base, MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    drive(node, 0.2, 0.0, 30.0)  # 6 m: 30 vertices' worth of motion
+    markers = node.graph_markers()
+    assert markers is not None
+    count = count_graph(markers)
+    assert (count.nodes, count.localization) == (50, 10), "the kept graph's nodes, and the capped buffer"
+    loc = [m for m in markers if m.ns == NODES_NS and m.color_g == 1.0]
+    assert min(m.id for m in loc) > max(n.id for n in node.nodes), "buffer vertices have the newest ids"
+    node.set_localization_mode(False)
+    assert count_graph(node.graph_markers() or []).localization == 0
+    node.process_scan()
+    assert len(node.nodes) == 51, "the last scan was cleared with the buffer: the next scan is a node"
+
+
+def test_a_killed_node_is_gone_and_comes_back_as_a_new_process_with_a_scratch_graph(tmp_path: Path) -> None:
+    _, base = make_map(tmp_path, nodes=50)
+    robot = SimRobot()
+    node = SimSlamToolbox(robot, SimParams())
+    node.set_localization_mode(True)
+    node.deserialize_map(base, MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    first = node.publisher_gids()
+    assert len(first) == 1
+    node.kill()
+    assert node.publisher_gids() == [] and node.process_scan() is None and node.graph_markers() is None
+    with pytest.raises(SlamError, match="not running"):
+        node.set_localization_mode(True)
+    node.start()
+    assert node.publisher_gids() != first, "a new process has new DDS endpoints"
+    assert node.mode == "mapping", "respawned in mapping, whatever the old one was in"
+    assert len(node.nodes) == 1, "an empty graph and its first scan: the kept graph is gone with the old process"
+    seeded = SimSlamToolbox(SimRobot(), SimParams(), map_file_name=base, map_start_pose=Pose(0.0, 0.0, 0.0))
+    seeded.kill()
+    seeded.start()
+    assert len(seeded.nodes) == 51, "a seed-order launch loads map_file_name again at its start pose"
+
+
+def test_incarnation_watch_tells_gone_back_and_restarted() -> None:
+    w = IncarnationWatch()
+    assert w.update([]) is None, "not seen yet"
+    assert w.update([b"a"]) is None, "the first node is the baseline"
+    assert w.update([b"a"]) is None
+    assert w.update([]) == "gone"
+    assert w.update([]) is None
+    assert w.update([b"a"]) == "back"
+    assert w.update([b"a", b"b"]) == "restarted", "the old endpoint may linger for its DDS lease"
+    assert w.update([b"b"]) is None
+    assert w.update([b"c"]) == "restarted"

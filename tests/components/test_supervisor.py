@@ -11,11 +11,11 @@ from mapkeeper.components.backend import Pose
 from mapkeeper.components.supervisor import (
     Action,
     Boot,
-    CheckGraph,
     DriverState,
     Event,
-    GraphResult,
+    GraphMarkers,
     LoadGraph,
+    LoadResult,
     Log,
     MapMessage,
     ModeResult,
@@ -29,6 +29,7 @@ from mapkeeper.components.supervisor import (
     SaveResult,
     SetMode,
     Shutdown,
+    SlamPresence,
     Stopped,
     Supervisor,
     Tick,
@@ -48,6 +49,9 @@ class Driver:
         self.actions: list[Action] = []
         self.mode_ok = True
         self.save_ok = True
+        self.save_transient = False
+        self.markers = True
+        """Answer a load with a marker message at once (False: the node publishes none)."""
 
     def send(self, ev: Event) -> list[Action]:
         out: list[Action] = []
@@ -58,11 +62,15 @@ class Driver:
             for a in acts:
                 if isinstance(a, SetMode):
                     queue.append(ModeResult(self.t, a.localization, self.mode_ok, "" if self.mode_ok else "timeout"))
-                elif isinstance(a, LoadGraph | CheckGraph):
-                    queue.append(GraphResult(self.t, True, nodes=self.nodes))
+                elif isinstance(a, LoadGraph):
+                    queue.append(LoadResult(self.t, True))
                 elif isinstance(a, Save):
                     assert self.core.mode == "mapping", "a save was decided outside mapping mode"
-                    queue.append(SaveResult(self.t, a.why, self.save_ok, "graph ok, image ok"))
+                    detail = "graph ok, image ok" if self.save_ok else "refused: disk full"
+                    queue.append(SaveResult(self.t, a.why, self.save_ok, detail, self.save_transient))
+            if not queue and self.core.waiting_for_graph and self.markers:
+                # the node's next graph_visualization message, built after the load
+                queue.append(GraphMarkers(self.t, self.nodes, 0, self.t))
         self.actions.extend(out)
         return out
 
@@ -95,13 +103,23 @@ def mode_of(d: Driver) -> str:
     return d.core.mode
 
 
+def graph_ok(d: Driver) -> bool:
+    """The core's graph_ok, read through a call (mypy must not narrow it between events)."""
+    return d.core.graph_ok
+
+
+def messages(actions: list[Action], level: str | None = None) -> list[str]:
+    """The Log lines among ``actions`` (of one level)."""
+    return [a.message for a in actions if isinstance(a, Log) and (level is None or a.level == level)]
+
+
 def saves(actions: list[Action]) -> list[Save]:
     return [a for a in actions if isinstance(a, Save)]
 
 
 def calls(actions: list[Action]) -> list[Action]:
     """Only the decisions that touch slam_toolbox or the store."""
-    return [a for a in actions if isinstance(a, SetMode | LoadGraph | CheckGraph | Save)]
+    return [a for a in actions if isinstance(a, SetMode | LoadGraph | Save)]
 
 
 def test_first_decision_is_localization_then_the_safe_load_at_the_start_pose() -> None:
@@ -120,8 +138,10 @@ def test_seed_order_only_makes_the_mode_call_and_checks_the_graph() -> None:
     core = Supervisor(Policy(start_order="seed"))
     assert calls(core.handle(Boot(0.0, START, "home_pose.json", KEPT))) == [SetMode(localization=True)]
     after = core.handle(ModeResult(0.1, True, True))
-    assert calls(after) == [CheckGraph()]
-    assert not of(after, LoadGraph)
+    assert calls(after) == []
+    assert core.waiting_for_graph, "the graph the node loaded at launch is checked by its markers"
+    core.handle(GraphMarkers(5.0, 105, 0, 5.0))
+    assert core.graph_ok and core.state == "placing"
 
 
 def test_a_failed_first_mode_call_is_retried_and_nothing_else_happens() -> None:
@@ -412,3 +432,122 @@ def test_the_core_imports_neither_ros_nor_systemd_nor_numpy() -> None:
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"
+
+
+# ------------------------------------------------------------------- the load check (issue 10.5)
+
+
+def test_a_marker_message_built_before_the_load_cannot_answer_for_it() -> None:
+    d = Driver(Policy(graph_wait_s=12.0))
+    d.markers = False
+    d.boot()
+    assert d.core.waiting_for_graph and d.core.state == "loading"
+    # the kept graph's markers, but built before the load returned (a message in flight, or an old one)
+    d.send(GraphMarkers(d.t + 0.05, 105, 0, published=d.t - 0.5))
+    assert d.core.waiting_for_graph and not d.core.graph_ok
+    # the first one built after the load shows the scratch graph the failed load left
+    acts = d.send(GraphMarkers(d.t + 5.0, 1, 0, published=d.t + 4.9))
+    assert d.core.state == "no map" and not d.core.graph_ok
+    [err] = messages(acts, "error")
+    assert "1 node(s) after the load" in err
+
+
+def test_no_marker_message_after_the_load_is_a_failed_load_and_retried() -> None:
+    """An empty graph publishes nothing (publishGraph 155-157): silence is no proof of a load."""
+    d = Driver(Policy(graph_wait_s=12.0, reload_retry_s=60.0))
+    d.markers = False
+    d.boot()
+    assert calls(d.advance(11.0)) == [] and d.core.waiting_for_graph
+    acts = d.advance(2.0)
+    assert d.core.state == "no map"
+    assert any("no graph_visualization message within 12 s after the load" in m for m in messages(acts))
+    d.markers = True
+    acts = d.advance(61.0)
+    assert LoadGraph(KEPT, START) in calls(acts)
+    assert mode_of(d) == "mapping"
+
+
+def test_localization_buffer_vertices_do_not_make_a_scratch_graph_pass() -> None:
+    d = Driver(Policy(min_loaded_nodes=2))
+    d.markers = False
+    d.boot()
+    d.send(GraphMarkers(d.t + 5.0, 1, 10, published=d.t + 5.0))
+    assert d.core.state == "no map"
+
+
+# ------------------------------------------------------------- a new slam_toolbox (issue 10.6)
+
+
+def mapping_after_a_drive(order: str = "safe") -> tuple[Driver, Pose]:
+    d = Driver(Policy(start_order=order, stood_s=100.0))  # type: ignore[arg-type]
+    d.boot()
+    d.pose()
+    drive(d)
+    here = d.core.pose
+    assert here is not None and mode_of(d) == "mapping"
+    return d, here
+
+
+def test_a_restarted_node_gets_the_safe_start_again_at_the_last_confirmed_pose() -> None:
+    d, here = mapping_after_a_drive()
+    d.markers = False
+    acts = d.send(SlamPresence(d.t, "restarted", "process 2"))
+    assert calls(acts) == [SetMode(True), LoadGraph(KEPT, here)], "localization first, then the kept graph"
+    assert not of(acts, Ready), "READY=1 was sent once, at boot"
+    assert d.core.state == "loading" and not d.core.graph_ok and not d.core.confirmed
+    [warn] = messages(acts, "warning")
+    assert "slam_toolbox restarted" in warn and "last confirmed pose" in warn and "lost with the old node" in warn
+    assert calls(d.advance(3.0, pose=here)) == [], "its scratch graph's poses are never trusted"
+    d.send(GraphMarkers(d.t, 105, 0, published=d.t))
+    assert graph_ok(d)
+    d.pose(pose=here)
+    assert mode_of(d) == "mapping"
+    assert d.core.status()["slam_restarts"] == 1
+    assert d.core.status()["save_pending"] is None, "the old node's unsaved drive is gone: nothing to save"
+
+
+def test_a_restart_in_seed_order_loads_the_graph_too() -> None:
+    """The respawned node loaded map_file_name at the launch file's start pose; deserialize replaces that."""
+    d, here = mapping_after_a_drive("seed")
+    acts = d.send(SlamPresence(d.t, "restarted"))
+    assert calls(acts) == [SetMode(True), LoadGraph(KEPT, here)]
+    assert d.core.graph_ok
+    d.send(SlamPresence(d.t, "restarted"))
+    assert LoadGraph(KEPT, here) in calls(d.actions[-5:]), "every restart, not only the first"
+
+
+def test_while_slam_toolbox_is_gone_nothing_is_asked_of_it_and_the_same_node_back_resumes() -> None:
+    d, here = mapping_after_a_drive()
+    acts = d.send(SlamPresence(d.t, "gone"))
+    assert calls(acts) == []
+    assert d.core.state == "slam_toolbox gone" and d.core.status()["ready"] is False
+    assert calls(d.advance(30.0, pose=here)) == []
+    d.send(SlamPresence(d.t, "back"))
+    assert d.core.graph_ok, "the same node (a discovery hiccup): its graph is still the kept one"
+    d.pose(pose=here)
+    assert d.core.state == "ready"
+
+
+def test_sigterm_while_slam_toolbox_is_gone_stops_at_once() -> None:
+    d, _ = mapping_after_a_drive()
+    d.send(SlamPresence(d.t, "gone"))
+    acts = d.send(Shutdown(d.t))
+    assert calls(acts) == [] and isinstance(acts[-1], Stopped)
+
+
+# ------------------------------------------------------------------------- a full disk (issue 14.7)
+
+
+def test_a_save_failed_outside_the_graph_is_tried_again_later_a_refused_one_is_not() -> None:
+    policy = Policy(stood_s=5.0, save_retry_s=300.0, periodic_save_s=3600.0)
+    for transient, expect in ((True, ["after a drive"]), (False, [])):
+        d, here = after_drive(policy, save_ok=False)
+        d.save_transient = transient
+        assert len(saves(d.advance(6.0, pose=here))) == 1
+        last = d.core.status()["last_save"]
+        assert isinstance(last, dict) and last["ok"] is False and last["why"] == "after a drive"
+        assert d.core.status()["mapping"] is True, "the supervisor carries on"
+        assert not saves(d.advance(290.0, pose=here))
+        assert [a.why for a in saves(d.advance(15.0, pose=here))] == expect
+    logs = messages(d.actions, "error")
+    assert not any("trying again" in m for m in logs), "a guard's verdict on the graph waits for the next drive"
