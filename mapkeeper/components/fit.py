@@ -1,10 +1,14 @@
 """How well one laser scan fits the map at a pose: the "scan confirms the pose" score of the seed.
 
 slam_toolbox publishes a pose per processed scan but no score the supervisor could trust, so the ROS 2
-backend scores each scan itself: the share of the scan's endpoints (within range) that land on or next
-to an occupied cell of the current map. 0.9 is a scan that sits on the walls, under 0.5 one that does
-not (a wrong start pose, a kidnapped robot). The map's lookup is built once per *changed* map
-(:class:`MapIndex`), never per /map message, which arrives every 5 s unchanged.
+backend scores each scan itself: of the scan's endpoints (within range) that land on a cell the map
+knows, the share on or next to an occupied cell. 0.9 is a scan that sits on the walls, under 0.5 one
+that does not (a wrong start pose, a kidnapped robot: its endpoints land on known free floor).
+Endpoints on unknown cells say nothing either way: while mapping, the robot sees walls /map shows only
+after its next update (every map_update_interval), and counting them as misses called a good pose lost
+on the real TurtleBot4 drive. Fewer than :data:`MIN_KNOWN` known endpoints (and under a fifth of the
+valid ones) is no score at all. The map's lookup is built once per *changed* map (:class:`MapIndex`),
+never per /map message, which arrives every 5 s unchanged.
 """
 
 from __future__ import annotations
@@ -19,14 +23,17 @@ import numpy.typing as npt
 
 from mapkeeper.components.backend import Pose
 
-__all__ = ["MapIndex", "scan_fit"]
+__all__ = ["MIN_KNOWN", "MapIndex", "scan_fit"]
+
+MIN_KNOWN = 20
 
 
 @dataclass(frozen=True)
 class MapIndex:
-    """Occupied cells dilated by one cell, as a boolean grid (row 0 = bottom), plus its geometry."""
+    """Occupied cells dilated by one cell, and the known cells, as boolean grids (row 0 = bottom)."""
 
     near_wall: npt.NDArray[np.bool_]
+    known: npt.NDArray[np.bool_]
     resolution: float
     origin: tuple[float, float, float]
     key: tuple[object, ...]
@@ -53,7 +60,7 @@ class MapIndex:
         near[:-1, :] |= occ[1:, :]
         near[:, 1:] |= occ[:, :-1]
         near[:, :-1] |= occ[:, 1:]
-        return cls(near, float(resolution), origin, key)
+        return cls(near, (data >= 0) | near, float(resolution), origin, key)
 
 
 def scan_fit(
@@ -66,7 +73,7 @@ def scan_fit(
     range_min: float,
     range_max: float,
 ) -> float | None:
-    """Share of valid endpoints near a wall; None when the scan has no valid reading."""
+    """Share of the endpoints on known cells that are near a wall; None when too few are on known cells."""
     r = np.asarray(ranges, dtype=np.float64)
     ang = angle_min + angle_increment * np.arange(r.size)
     ok = np.isfinite(r) & (r >= range_min) & (r <= range_max)
@@ -83,6 +90,9 @@ def scan_fit(
     j = np.floor(wy / index.resolution).astype(np.int64)
     h, w = index.near_wall.shape
     inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
-    hits = np.zeros(r.size, dtype=bool)
-    hits[inside] = index.near_wall[j[inside], i[inside]]
-    return float(hits.mean())
+    ii, jj = i[inside], j[inside]
+    known = index.known[jj, ii]
+    n_known = int(known.sum())
+    if n_known < MIN_KNOWN and n_known < 0.2 * r.size:
+        return None
+    return float(index.near_wall[jj, ii][known].sum()) / n_known

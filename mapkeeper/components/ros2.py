@@ -13,7 +13,9 @@ slam_toolbox 2.6.10.
 - The pose topic is subscribed RELIABLE + VOLATILE: slam_toolbox offers volatile (its pose publisher,
   src/slam_toolbox_common.cpp 209-210, the default QoS of depth 10), and a TRANSIENT_LOCAL ("latched")
   subscriber never receives a message (incompatible QoS, the seed's 2026-10-06 bug). Each pose is scored
-  against the scan with the pose's header stamp (publishPose stamps it with the scan's, 614 and 631).
+  against the scan with the pose's header stamp (publishPose stamps it with the scan's, 614 and 631),
+  from where the lidar sits on the base (/tf_static, :class:`.slamview.StaticTree`): the pose is
+  base_frame's, the readings are in the lidar's frame.
 - /map is TRANSIENT_LOCAL (slam_toolbox republishes it every map_update_interval, changed or not); its
   lookup for the scan fit is rebuilt only when the map really changed (:class:`.fit.MapIndex` key).
 - The driver state topic is std_msgs/String JSON with "enabled" and "plugged".
@@ -52,11 +54,20 @@ from sensor_msgs.msg import LaserScan
 from slam_toolbox.srv import DeserializePoseGraph, SaveMap, SerializePoseGraph
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from mapkeeper.components.backend import MatchType, Pose
 from mapkeeper.components.fit import MapIndex, scan_fit
-from mapkeeper.components.slamview import GraphMarker, IncarnationWatch, StampRing, check_set_bool, count_graph
+from mapkeeper.components.slamview import (
+    GraphMarker,
+    IncarnationWatch,
+    Mount,
+    StampRing,
+    StaticTree,
+    check_set_bool,
+    count_graph,
+)
 from mapkeeper.components.supervisor import DriverState, Event, GraphMarkers, MapMessage, PoseEstimate, SlamPresence
 from mapkeeper.errors import SlamError
 
@@ -102,6 +113,9 @@ class Ros2Slam:
         self._base_frame = spec.frames.base
         self._scans: StampRing[tuple[int, int], Any] = StampRing(64)
         self._index: MapIndex | None = None
+        self._static = StaticTree()
+        self._mounts: dict[str, Mount | None] = {}
+        self._unmounted_warned: set[str] = set()
         self._watch = IncarnationWatch()
         self._next_watch = 0.0
         self._clock_followed = False
@@ -127,6 +141,7 @@ class Ros2Slam:
         n.create_subscription(OccupancyGrid, spec.topics.map, self._on_map, latched)
         n.create_subscription(String, spec.topics.driver_state, self._on_driver, volatile)
         n.create_subscription(MarkerArray, GRAPH_TOPIC, self._on_markers, volatile)
+        n.create_subscription(TFMessage, "/tf_static", self._on_tf_static, latched)
         self._initialpose = n.create_publisher(PoseWithCovarianceStamped, spec.topics.initialpose, volatile)
         self._status = n.create_publisher(String, spec.topics.status, latched)
         self._executor = MultiThreadedExecutor()
@@ -160,8 +175,10 @@ class Ros2Slam:
         return [bytes(i.endpoint_gid) for i in self._node.get_publishers_info_by_topic(GRAPH_TOPIC)]
 
     def close(self) -> None:
-        """Stop spinning and shut rclpy down."""
-        self._executor.shutdown()
+        """Stop spinning (the spin thread joined: a thread left in rclpy's C++ at exit aborts the process),
+        then shut rclpy down."""
+        self._executor.shutdown(timeout_sec=5.0)
+        self._spin.join(timeout=5.0)
         self._node.destroy_node()
         rclpy.try_shutdown()
 
@@ -170,18 +187,40 @@ class Ros2Slam:
     def _on_scan(self, msg: Any) -> None:
         self._scans.put(_stamp_key(msg.header.stamp), msg)  # scored when its pose arrives
 
+    def _on_tf_static(self, msg: Any) -> None:
+        for tr in msg.transforms:
+            t, q = tr.transform.translation, tr.transform.rotation
+            self._static.add(tr.header.frame_id, tr.child_frame_id, (t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
+        self._mounts.clear()
+
+    def _mount(self, frame: str) -> Mount | None:
+        if frame not in self._mounts:
+            same = frame.lstrip("/") == self._base_frame.lstrip("/")
+            self._mounts[frame] = Mount() if same else self._static.mount(self._base_frame, frame)
+        mount = self._mounts[frame]
+        if mount is None and frame not in self._unmounted_warned:
+            self._unmounted_warned.add(frame)
+            self._node.get_logger().warning(
+                f"no static transform {self._base_frame} -> {frame} on /tf_static (yet): scans not scored"
+            )
+        return mount
+
     def _on_pose(self, msg: Any) -> None:
         p = msg.pose.pose
         pose = Pose(float(p.position.x), float(p.position.y), _yaw(p.orientation))
         scan, index = self._scans.take(_stamp_key(msg.header.stamp)), self._index
         if scan is None or index is None:
             return
+        mount = self._mount(scan.header.frame_id)
+        if mount is None:
+            return
+        angle_min, angle_increment = mount.angles(scan.angle_min, scan.angle_increment)
         fit = scan_fit(
             index,
-            pose,
+            mount.sensor_pose(pose),
             scan.ranges,
-            angle_min=scan.angle_min,
-            angle_increment=scan.angle_increment,
+            angle_min=angle_min,
+            angle_increment=angle_increment,
             range_min=scan.range_min,
             range_max=scan.range_max,
         )

@@ -9,8 +9,15 @@ FIELD_NOTES.md documents, traps included, on a simulated robot in a rectangular 
 - serialize_map in localization writes nothing and still answers 0.
 - deserialize_map of a missing, truncated or mismatched pair only logs; the node keeps mapping on its
   scratch graph (a node or two), which the next serialize would write over the kept graph.
-- Nodes are added per minimum_travel_distance / minimum_travel_heading of *odometry* motion while
-  mapping: wheels spinning on a stand add phantom nodes, because odometry moves and the room does not.
+- Scans are processed by 2.6.10's rule, on *odometry* motion (measured on the real nodes): the kept-map
+  node (map_and_localization) hands every scan to karto, which keeps one that moved
+  minimum_travel_distance or turned minimum_travel_heading from the last processed one, so wheels
+  spinning on a stand add phantom nodes (odometry moves, the room does not); the async node (first
+  maps) filters first with shouldProcessScan (minimum_time_interval and 0.8 times the squared travel
+  distance, no heading), so it keeps a node per 0.36 m at 0.2 m travel and none for turning on the spot.
+  Only a processed scan publishes a pose: a standing robot publishes none. After a load, and after a
+  switch to mapping that cleared the localization buffer, karto has no last scan: the next scan is
+  processed (a localization vertex, or a permanent node).
 - Started with map_file_name + map_start_pose (the seed's start order), the first scan after loading is
   processed in mapping mode and becomes a permanent node at the matched pose: within +-0.25 m and
   +-20 deg of the truth it lands right, otherwise at the wrong start pose (doubled walls: ``spoiled``).
@@ -172,6 +179,11 @@ class SimSlamToolbox:
         self.mode: Literal["mapping", "localization"] = "mapping"  # whatever `mode` says
         self.initialpose_subscribed = False
         self._scans = 0
+        self._processed = 0
+        self._stamp = 0.0
+        self._first_measurement = True
+        self._sps_last: Pose | None = None
+        self._sps_t = 0.0
         self._saves = 0
         # the graph's frame starts where the robot stands when the node starts (odometry origin)
         self._graph = _Graph([], _compose(robot.truth, _inverse(robot.odom)))
@@ -179,7 +191,6 @@ class SimSlamToolbox:
         self._next_id = 0
         self._map_to_odom = _ORIGIN
         self._first_scan_pending = False
-        self._last_scan_odom = robot.odom
         map_file_name, map_start_pose = self._launch
         if map_file_name is not None and map_start_pose is not None:
             # map_file_name is honoured only together with map_start_pose (FIELD_NOTES)
@@ -244,10 +255,24 @@ class SimSlamToolbox:
     # ----------------------------------------------------------------------------------------- scans
 
     def process_scan(self) -> tuple[Pose, float] | None:
-        """One scan: match, maybe add a node, return (published pose, fit); None when the node is dead."""
+        """One scan; (published pose, fit) when the node processed it, None when it dropped it (or is dead).
+
+        Which scans are processed is 2.6.10's rule (see the module doc): the kept-map node hands every
+        scan to karto (map_and_localization.cpp laserCallback 137-160), whose HasMovedEnough
+        (Mapper.cpp 3142-3170) passes the first scan (no last scan), then one moved minimum_travel_distance
+        or turned minimum_travel_heading from the last processed one; the async node first filters with
+        shouldProcessScan (slam_toolbox_common.cpp 504-548: minimum_time_interval since, and 0.8 times
+        the squared travel distance, no heading). Only a processed scan publishes a pose (614).
+        """
         if self.dead:
             return None
         self._scans += 1
+        self._stamp += self.params.scan_period_s
+        if self.node == "async" and not self._should_process():
+            return None
+        if not (self._first_scan_pending or self._moved_enough()):
+            return None
+        self._processed += 1
         truth = self._truth_in_graph()
         est = self.estimate()
         err_m = est.distance_to(truth)
@@ -262,24 +287,41 @@ class SimSlamToolbox:
         else:
             fit = max(0.05, 0.85 - 1.5 * err_m - 1.0 * err_rad) if covered else 0.1
         if self.mode == "mapping":
-            self._maybe_add_node(est, truth)
+            self._add_node(est, truth)
         else:
-            self._maybe_add_localization_vertex(est)
-            if self._scans % 50 == 0 and self._graph.nodes and self.robot.odom != self._last_scan_odom:
+            self._add_localization_vertex(est)
+            if self._processed % 5 == 0 and self._graph.nodes:
                 self._loop_closure_nudge(est)
-        self._last_scan_odom = self.robot.odom
+        self._graph.last_node_odom = self.robot.odom
         if self.fit_override is not None:
             fit = self.fit_override
         return est, fit
 
+    def _should_process(self) -> bool:
+        """slam_toolbox's shouldProcessScan (the async node only); its counter lives as long as the process."""
+        odom, p = self.robot.odom, self.params
+        if self._first_measurement:
+            self._first_measurement = False
+            self._sps_last, self._sps_t = odom, self._stamp
+            return True
+        if self._scans % p.throttle_scans != 0 or self._stamp - self._sps_t < p.minimum_time_interval - 1e-9:
+            return False
+        last = self._sps_last if self._sps_last is not None else odom
+        d2 = (odom.x - last.x) ** 2 + (odom.y - last.y) ** 2
+        if d2 < 0.8 * p.minimum_travel_distance**2 or self._scans < 5:
+            return False
+        self._sps_last, self._sps_t = odom, self._stamp
+        return True
+
     def _moved_enough(self) -> bool:
+        """karto's HasMovedEnough against the last processed scan (its time test is off: 3600 s, never set)."""
         last = self._graph.last_node_odom
         if last is None:
             return True
-        odom = self.robot.odom
+        odom, p = self.robot.odom, self.params
         return (
-            last.distance_to(odom) >= self.params.minimum_travel_distance - 1e-9
-            or last.turn_to(odom) >= self.params.minimum_travel_heading - 1e-9
+            last.turn_to(odom) >= p.minimum_travel_heading
+            or (odom.x - last.x) ** 2 + (odom.y - last.y) ** 2 >= p.minimum_travel_distance**2 - 1e-6
         )
 
     def _new_id(self) -> int:
@@ -287,33 +329,25 @@ class SimSlamToolbox:
         self._next_id = nid + 1
         return nid
 
-    def _maybe_add_localization_vertex(self, est: Pose) -> None:
-        """A localization-buffer vertex per scan that moved enough; the oldest beyond scan_buffer_size goes."""
-        if not self._moved_enough():
-            return
+    def _add_localization_vertex(self, est: Pose) -> None:
+        """A localization-buffer vertex per processed scan; the oldest beyond scan_buffer_size goes."""
         self._loc_buffer.append(SimNode(self._new_id(), est, self.robot.truth))
-        self._graph.last_node_odom = self.robot.odom
         while len(self._loc_buffer) > self.params.scan_buffer_size:
             self._loc_buffer.popleft()
 
-    def _maybe_add_node(self, est: Pose, truth: Pose) -> None:
+    def _add_node(self, est: Pose, truth: Pose) -> None:
         g = self._graph
-        last = g.last_node_odom
-        odom = self.robot.odom
-        if not (self._first_scan_pending or self._moved_enough()):
-            return
         truth_world = self.robot.truth
         prev = g.nodes[-1].truth if g.nodes else None
         phantom = (
             prev is not None
-            and last is not None
+            and g.last_node_odom is not None
             and prev.distance_to(truth_world) < 0.02
             and prev.turn_to(truth_world) < 0.02
         )
         spoiled = est.distance_to(truth) > _MATCH_WINDOW_M or est.turn_to(truth) > _MATCH_WINDOW_RAD
         nid = self._new_id()
         g.nodes.append(SimNode(nid, est, truth_world, phantom=phantom, spoiled=spoiled))
-        g.last_node_odom = odom
         if self._first_scan_pending:
             self._first_scan_pending = False
             self._log("info", f"first scan after loading became permanent node {nid}")
@@ -398,7 +432,10 @@ class SimSlamToolbox:
         self._map_to_odom = _compose(pose, _inverse(self.robot.odom))
         if processing == "localization" and self.node == "map_and_localization":
             self.mode = "localization"
-        self._graph.last_node_odom = self.robot.odom
+        # karto's last scan is now the file's, from another session's odometry: the next scan moved
+        # "enough" (measured: a localization vertex at once, standing); shouldProcessScan starts over
+        self._graph.last_node_odom = None
+        self._first_measurement = True
         self._log("info", f"loaded pose graph {filename} ({len(loaded.nodes)} nodes)")
         return True
 

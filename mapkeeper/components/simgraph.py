@@ -1,10 +1,11 @@
 """The simulated node's world and graph files: the room, the parameters it reacts to, its graph pair.
 
 The pair is a Boost-like binary archive (``22 serialization::archive 17`` and the sizes probe, as
-boost::archive::binary_oarchive writes it on jammy), sized like the real one: a correlation-grid block
-sized by max_laser_range in the .posegraph (about 3 MB at 8 m, 16 MB at 20 m) and per-node scan
-records (the seed's first room map of ~160 nodes: 4.0 MB + 0.61 MB). Both files are written in place
-with no temporary file, as karto's serialization does, so a crash leaves a truncated file.
+boost::archive::binary_oarchive writes it on jammy), sized like the real one, measured on real 2.6.10:
+a fixed block sized mostly by max_laser_range in the .posegraph (3.4 MB at 8 m, 18 MB at 20 m) and
+per-node scan records of about 40 bytes a reading in each file (the seed's first room map, 4.0 MB +
+0.61 MB, is about 32 nodes of 470 readings). Both files are written in place with no temporary file, as
+karto's serialization does, so a crash leaves a truncated file.
 """
 
 from __future__ import annotations
@@ -30,11 +31,17 @@ __all__ = [
     "SimGraphError",
     "SimNode",
     "SimParams",
+    "pair_tags",
     "read_graph",
     "write_graph",
 ]
 
 ARCHIVE_SIGNATURE = b"serialization::archive"
+# measured on real 2.6.10 (see SimParams): what the .posegraph holds besides the grids, and the .data's frame
+_PG_FIXED = 263147
+_PG_PER_RANGE_METRE = 18244.5
+_PG_PER_BEAM = 84
+_DATA_FIXED = 1403
 _LIBRARY_VERSION = 17  # Boost 1.74 (jammy) writes archive library version 17
 _SIM_MAGIC = b"MKSIM1"
 
@@ -67,6 +74,11 @@ class SimParams:
     loop_search_space_resolution: float = 0.05
     beams: int = 470
     """Readings per scan kept per node (sizes the per-node records)."""
+    minimum_time_interval: float = 0.5
+    """shouldProcessScan's time filter (async node only)."""
+    throttle_scans: int = 1
+    scan_period_s: float = 0.1
+    """The lidar's scan period (the simulated drive's 10 Hz)."""
     map_update_interval: float = 5.0
     """/map and the graph markers are published this often (slam_toolbox_common.cpp publishVisualizations)."""
     scan_buffer_size: int = 10
@@ -91,15 +103,20 @@ class SimParams:
             correlation_search_space_resolution=value("correlation_search_space_resolution"),
             loop_search_space_dimension=value("loop_search_space_dimension"),
             loop_search_space_resolution=value("loop_search_space_resolution"),
+            minimum_time_interval=value("minimum_time_interval"),
+            throttle_scans=int(slam.value("throttle_scans")),
             map_update_interval=value("map_update_interval"),
             scan_buffer_size=int(slam.value("scan_buffer_size")),
         )
 
     def grid_bytes(self) -> int:
-        """Size of the correlation grids karto stores in the .posegraph (sequential + loop matcher).
+        """The fixed part of the .posegraph: karto's correlation grids (sequential and loop matcher) and the
+        rest of the Mapper, whatever the node count.
 
-        Karto sizes each grid as search dimension / resolution plus a margin of the laser range on
-        both sides, one byte per cell: that is why max_laser_range dominates the graph's size.
+        Karto sizes each grid as search dimension / resolution plus a margin of the laser range on both
+        sides, one byte per cell: that is why max_laser_range dominates the graph's size. The rest (lookup
+        tables along the range, the laser's description) was measured on real 2.6.10 (rendered slam.yaml,
+        max_laser_range 4, 8 and 20 m, 360 and 720 readings): within 0.1 % of 1.19, 3.39 and 17.98 MB.
         """
         total = 0
         for dim, res in (
@@ -108,15 +125,20 @@ class SimParams:
         ):
             side = round(dim / res) + 2 * math.ceil(self.max_laser_range / res)
             total += side * side
-        return total
+        return total + _PG_FIXED + round(_PG_PER_RANGE_METRE * self.max_laser_range) + _PG_PER_BEAM * self.beams
 
     def posegraph_node_bytes(self) -> int:
-        """One vertex with its scan (pose, covariance, readings, point cache) in the .posegraph."""
-        return 128 + self.beams * 14
+        """One vertex with its scan (pose, covariance, readings, point cache) in the .posegraph: real 2.6.10
+        writes 547 bytes and 40 per reading (14947 at 360 readings, 29347 at 720)."""
+        return 547 + 40 * self.beams
 
     def data_node_bytes(self) -> int:
-        """One scan record in the .data (dataset) archive."""
-        return 64 + self.beams * 8
+        """One scan record in the .data (dataset) archive: real 2.6.10, 279 bytes and 40 per reading."""
+        return 279 + 40 * self.beams
+
+    def data_fixed_bytes(self) -> int:
+        """The .data archive without its scans (real 2.6.10: 1403 bytes)."""
+        return _DATA_FIXED
 
 
 @dataclass
@@ -165,8 +187,17 @@ class SimGraphError(Exception):
     """A graph pair the simulated node cannot read (what the real node only logs)."""
 
 
+_META = struct.Struct("<6s8sQddd")
+_DMETA = struct.Struct("<8sQ")
+
+
 def read_graph(base: str | Path, params: SimParams) -> LoadedGraph:
-    """Read a pair the simulator wrote; SimGraphError when either file is missing, short or mismatched."""
+    """Read a pair the simulator wrote; SimGraphError when either file is missing, short or not an archive.
+
+    A .posegraph beside the .data of another save loads, as on real 2.6.10 (serialization::read checks
+    nothing across the two files, measured in tests/ros/test_sim_vs_real_start.py): the graph is the
+    .posegraph's. ``LoadedGraph.tag`` differs from the .data's then (:func:`pair_tags`).
+    """
     pg_file, data_file = graph_files(str(base))
     try:
         pg = Path(pg_file).read_bytes()
@@ -178,30 +209,36 @@ def read_graph(base: str | Path, params: SimParams) -> LoadedGraph:
         if not blob.startswith(head):
             raise SimGraphError(f"{name}: not a boost binary archive (invalid signature)")
     off = len(head)
-    meta = struct.Struct("<6s8sQddd")
-    if len(pg) < off + meta.size:
+    if len(pg) < off + _META.size:
         raise SimGraphError(f"{pg_file}: input stream error (truncated)")
-    magic, tag, count, ox, oy, oyaw = meta.unpack_from(pg, off)
+    magic, tag, count, ox, oy, oyaw = _META.unpack_from(pg, off)
     if magic != _SIM_MAGIC:
         raise SimGraphError(f"{pg_file}: unsupported archive content")
-    off += meta.size
+    off += _META.size
     node_bytes = params.posegraph_node_bytes()
-    expect = off + count * node_bytes + params.grid_bytes()
+    expect = count * node_bytes + params.grid_bytes()
     if len(pg) != expect:
         raise SimGraphError(f"{pg_file}: input stream error ({len(pg)} bytes, expected {expect})")
     nodes: list[SimNode] = []
     for i in range(count):
         nid, phantom, spoiled, x, y, yaw, tx, ty, tyaw = _NODE.unpack_from(pg, off + i * node_bytes)
         nodes.append(SimNode(nid, Pose(x, y, yaw), Pose(tx, ty, tyaw), bool(phantom), bool(spoiled)))
-    dmeta = struct.Struct("<8sQ")
-    if len(data) < len(head) + dmeta.size:
+    if len(data) < len(head) + _DMETA.size:
         raise SimGraphError(f"{data_file}: input stream error (truncated)")
-    dtag, dcount = dmeta.unpack_from(data, len(head))
-    if len(data) != len(head) + dmeta.size + dcount * params.data_node_bytes():
+    _, dcount = _DMETA.unpack_from(data, len(head))
+    if len(data) != params.data_fixed_bytes() + dcount * params.data_node_bytes():
         raise SimGraphError(f"{data_file}: input stream error (truncated)")
-    if dtag != tag or dcount != count:
-        raise SimGraphError(f"{data_file} does not belong to {pg_file} (not from the same save)")
     return LoadedGraph(nodes, Pose(ox, oy, oyaw), tag)
+
+
+def pair_tags(base: str | Path) -> tuple[bytes, bytes]:
+    """The save tags of a pair's .posegraph and .data (equal when both come from one save)."""
+    pg_file, data_file = graph_files(str(base))
+    off = len(_header())
+    return (
+        _META.unpack_from(Path(pg_file).read_bytes(), off)[1],
+        _DMETA.unpack_from(Path(data_file).read_bytes(), off)[0],
+    )
 
 
 def write_graph(
@@ -213,24 +250,25 @@ def write_graph(
     *,
     after_node: Callable[[int, IO[bytes]], None] | None = None,
 ) -> None:
-    """Write ``<filename>.posegraph`` and ``.data`` in place; ``after_node(i, file)`` runs after the .posegraph
-    record of node ``i`` (where the simulator stalls or dies half-way)."""
+    """Write ``<filename>.posegraph`` and ``.data`` in place, of real 2.6.10's sizes; ``after_node(i, file)``
+    runs after the .posegraph record of node ``i`` (where the simulator stalls or dies half-way)."""
     head = _header()
     node_bytes = params.posegraph_node_bytes()
     pg_file, data_file = graph_files(filename)
     with Path(pg_file).open("wb") as f:
         f.write(head)
-        f.write(struct.pack("<6s8sQddd", _SIM_MAGIC, tag, len(nodes), origin.x, origin.y, origin.yaw))
+        f.write(_META.pack(_SIM_MAGIC, tag, len(nodes), origin.x, origin.y, origin.yaw))
         for i, n in enumerate(nodes):
             rec = _NODE.pack(n.id, n.phantom, n.spoiled, n.pose.x, n.pose.y, n.pose.yaw, *n.truth.as_list())
             f.write(rec + _filler(rec, node_bytes - len(rec)))
             if after_node is not None:
                 after_node(i, f)
-        f.write(bytes(params.grid_bytes()))
+        f.write(bytes(params.grid_bytes() - len(head) - _META.size))
     dnode = params.data_node_bytes()
     with Path(data_file).open("wb") as f:
         f.write(head)
-        f.write(struct.pack("<8sQ", tag, len(nodes)))
+        f.write(_DMETA.pack(tag, len(nodes)))
+        f.write(bytes(params.data_fixed_bytes() - len(head) - _DMETA.size))
         for n in nodes:
             rec = struct.pack("<Iddd", n.id, n.pose.x, n.pose.y, n.pose.yaw)
             f.write(rec + _filler(rec + b"scan", dnode - len(rec)))

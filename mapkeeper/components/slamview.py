@@ -26,17 +26,23 @@ share, kept free of rclpy so that the fast tests check exactly the code the robo
 - :class:`StampRing` pairs a pose with the scan that produced it: slam_toolbox stamps the pose with
   the scan's header stamp (src/slam_toolbox_common.cpp publishPose 624-645, called with
   ``scan->header.stamp`` at 614), so the fit is scored against that scan, not the newest one.
+- :class:`StaticTree` turns /tf_static into the lidar's mounting on the base (:class:`Mount`): the pose
+  is the robot's (karto's corrected pose, of base_frame), the scan's readings are in the lidar's frame,
+  which real robots mount turned (a TurtleBot4's RPLIDAR: 90 deg about z) or upside down; scoring a
+  scan as if it sat on base_frame scores a rotated scan (found on the comprobo22 TurtleBot4 drive).
 - :func:`check_set_bool` reads a std_srvs/SetBool response: ``success`` false is a failed call, even
   though 2.6.10's map_and_localization always answers true (src/experimental/slam_toolbox_map_and_localization.cpp 55).
 """
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from collections.abc import Hashable, Iterable
 from dataclasses import dataclass
 from typing import Generic, Literal, TypeVar
 
+from mapkeeper.components.backend import Pose, wrap_angle
 from mapkeeper.errors import SlamError
 
 __all__ = [
@@ -49,8 +55,10 @@ __all__ = [
     "GraphCount",
     "GraphMarker",
     "IncarnationWatch",
+    "Mount",
     "Presence",
     "StampRing",
+    "StaticTree",
     "check_set_bool",
     "count_graph",
 ]
@@ -176,3 +184,85 @@ def check_set_bool(success: bool, message: str, *, service: str, data: bool) -> 
     if not success:
         why = f": {message}" if message else ""
         raise SlamError(f"{service}({str(data).lower()}) answered success=false{why}")
+
+
+# ------------------------------------------------------------------------------- the lidar's mounting
+
+Matrix = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+Vector = tuple[float, float, float]
+
+
+def _rotation(qx: float, qy: float, qz: float, qw: float) -> Matrix:
+    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) or 1.0
+    x, y, z, w = qx / n, qy / n, qz / n, qw / n
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def _mul(a: Matrix, b: Matrix) -> Matrix:
+    return tuple(tuple(sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)) for i in range(3))  # type: ignore[return-value]
+
+
+def _apply(a: Matrix, v: Vector) -> Vector:
+    return (
+        a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
+        a[1][0] * v[0] + a[1][1] * v[1] + a[1][2] * v[2],
+        a[2][0] * v[0] + a[2][1] * v[1] + a[2][2] * v[2],
+    )
+
+
+_IDENTITY: Matrix = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Where the lidar sits on the base, in the floor plane: offset, heading, and whether it is upside down."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    flipped: bool = False
+    """Mounted upside down (its z axis points at the floor): its angles run the other way round."""
+
+    def sensor_pose(self, robot: Pose) -> Pose:
+        """The lidar's pose in the map for the robot's pose."""
+        c, s = math.cos(robot.yaw), math.sin(robot.yaw)
+        return Pose(
+            robot.x + c * self.x - s * self.y, robot.y + s * self.x + c * self.y, wrap_angle(robot.yaw + self.yaw)
+        )
+
+    def angles(self, angle_min: float, angle_increment: float) -> tuple[float, float]:
+        """(angle_min, angle_increment) of the readings in the floor plane, from the sensor pose's heading."""
+        return (-angle_min, -angle_increment) if self.flipped else (angle_min, angle_increment)
+
+
+class StaticTree:
+    """The static transforms (/tf_static) as parent links; :meth:`mount` walks from the lidar up to the base."""
+
+    def __init__(self) -> None:
+        self._parent: dict[str, tuple[str, Matrix, Vector]] = {}
+
+    def add(self, parent: str, child: str, translation: Vector, rotation: tuple[float, float, float, float]) -> None:
+        """One geometry_msgs/TransformStamped of /tf_static: child's pose in parent."""
+        self._parent[child.lstrip("/")] = (parent.lstrip("/"), _rotation(*rotation), translation)
+
+    def mount(self, base: str, frame: str) -> Mount | None:
+        """``frame``'s mounting on ``base``; None when /tf_static does not link them (yet)."""
+        base, frame = base.lstrip("/"), frame.lstrip("/")
+        rot, pos = _IDENTITY, (0.0, 0.0, 0.0)
+        seen: set[str] = set()
+        while frame != base:
+            link = self._parent.get(frame)
+            if link is None or frame in seen:
+                return None
+            seen.add(frame)
+            parent, r, t = link
+            # child-in-parent applied to what we have of frame-in-child
+            moved = _apply(r, pos)
+            rot, pos = _mul(r, rot), (moved[0] + t[0], moved[1] + t[1], moved[2] + t[2])
+            frame = parent
+        x_axis = (rot[0][0], rot[1][0])
+        return Mount(pos[0], pos[1], math.atan2(x_axis[1], x_axis[0]), rot[2][2] < 0.0)

@@ -13,13 +13,13 @@ slam_toolbox 2.6.10 traps in FIELD_NOTES.md:
   checked before it is trusted: a failed load leaves a scratch graph of a node or two. The check is the
   first graph_visualization message *built after* the load returned (:class:`GraphMarkers`, its
   ``published`` time), counting permanent node markers only (:func:`.slamview.count_graph`); none within
-  ``graph_wait_s`` is a failed load too (an empty graph publishes no markers at all).
+  ``graph_wait_s`` is a failed load too (an empty graph publishes no markers at all). A pose published
+  after the load returned is kept for when the check passes: a standing robot publishes no other.
 - A new slam_toolbox (:class:`SlamPresence` ``restarted``: launch respawned a node that died) starts in
-  mapping with an empty graph, whatever the old one had. The supervisor forgets what it knew (mode,
-  graph, confirmation, unsaved motion) and runs the safe start again, whatever the start order:
-  localization first, then deserialize_map of the kept graph at the last confirmed pose (in seed order
-  the respawned node has loaded the graph at the launch file's stale start pose, and deserializing
-  replaces that graph). While the node is ``gone`` nothing is asked of it.
+  mapping with an empty graph. The supervisor forgets mode, graph, confirmation and unsaved motion and
+  runs the safe start again, whatever the start order (a respawned seed-order node loaded the graph at
+  the launch file's stale start pose; deserializing replaces it): localization first, then the kept
+  graph at the last confirmed pose. While the node is ``gone`` nothing is asked of it.
 - Mapping only while the pose is confirmed (fit >= confirm_fit, lost below lost_fit) and the robot is
   not plugged in (charger or stand: spinning wheels put phantom nodes into the graph); back to
   localization the moment either stops being true.
@@ -29,12 +29,10 @@ slam_toolbox 2.6.10 traps in FIELD_NOTES.md:
   idle robot does not push good versions out of the history. A save that failed for a reason outside
   the graph (a full disk, the store locked, slam_toolbox not answering: ``SaveResult.transient``) is tried
   again every ``save_retry_s``; a guard's refusal of the graph itself waits for the next drive.
-- The pose is remembered while confirmed, throttled (not on every scan).
-- Nothing on the hot path: a pose per scan (10 Hz) is a few float operations, /map every 5 s is counted
-  and ignored.
+- The pose is remembered while confirmed, throttled. Nothing on the hot path: a pose per processed scan
+  is a few float operations, /map and the graph markers every map_update_interval are counted.
 
-The runner (:mod:`.runner`) executes the returned actions against a backend and the store and feeds the
-results back as events (:class:`ModeResult`, :class:`LoadResult`, :class:`SaveResult`).
+The runner (:mod:`.runner`) executes the returned actions and feeds the results back as events.
 """
 
 from __future__ import annotations
@@ -101,8 +99,7 @@ __all__ = [
     "Tick",
 ]
 
-_STILL_M = 1e-3
-_STILL_RAD = 1e-3
+_STILL_M = _STILL_RAD = 1e-3
 """Pose changes below these are numerical noise of a standing robot, not driving."""
 
 
@@ -163,6 +160,7 @@ class Supervisor:
     _graph_retry_at: float = math.inf
     _graph_nodes: int | None = None
     _last_confirmed: Pose | None = None
+    _pose_after_load: PoseEstimate | None = None
     _save_busy: bool = False
     _save_retry_at: float | None = None
     _dirty: bool = False
@@ -243,7 +241,12 @@ class Supervisor:
 
     def _on_pose(self, ev: PoseEstimate, out: list[Action]) -> None:
         if not self.graph_ok:
-            # before the kept graph is loaded and checked, the pose is on a scratch map: never trust it
+            # before the kept graph is loaded and checked, the pose is on a scratch map: never trust it.
+            # One from after the load returned is on the loaded graph (if it loaded): kept for the check,
+            # because a standing robot publishes no other (only processed scans publish a pose)
+            wait = self._graph_wait
+            if wait is not None and ev.now >= wait.since:
+                self._pose_after_load = ev
             return
         if self.mode == "mapping" and self._prev_mapping_pose is not None:
             step = self._prev_mapping_pose.distance_to(ev.pose)
@@ -361,10 +364,14 @@ class Supervisor:
         self._graph_retry_at = math.inf
         self.state = "placing"
         out.append(Log("info", f"kept graph running ({ev.nodes} nodes); waiting for the scan to confirm the pose"))
+        pending, self._pose_after_load = self._pose_after_load, None
+        if pending is not None:
+            self._on_pose(pending, out)
 
     def _graph_failed(self, now: float, why: str, out: list[Action]) -> None:
         self._graph_busy = False
         self._graph_wait = None
+        self._pose_after_load = None
         self.graph_ok = False
         self.confirmed = False
         self.state = "no map"
@@ -405,6 +412,7 @@ class Supervisor:
         self.confirmed = False
         self._graph_busy = False
         self._graph_wait = None
+        self._pose_after_load = None
         self._graph_retry_at = math.inf
         self._need_graph = True
         self._reload = True

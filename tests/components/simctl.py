@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -138,3 +139,37 @@ class SimProcess:
         if self.proc.stdout is not None:
             self.proc.stdout.close()
         self.log.close()
+
+
+class Datagrams:
+    """Every sd_notify datagram on a bound unix datagram socket, with its arrival time, read by a thread."""
+
+    def __init__(self, s: socket.socket) -> None:
+        self.items: list[tuple[float, str]] = []
+        self._s = s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self._s.recv(4096).decode()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            now = time.monotonic()
+            self.items.extend((now, line) for line in msg.split("\n"))
+
+    def lines(self, prefix: str) -> list[tuple[float, str]]:
+        """(arrival, line) of every line starting with ``prefix`` so far."""
+        return [(t, line) for t, line in list(self.items) if line.startswith(prefix)]
+
+    def kicks(self, since: float, until: float) -> list[float]:
+        """Arrival times of WATCHDOG=1 between ``since`` and ``until`` (monotonic seconds)."""
+        return [t for t, _ in self.lines("WATCHDOG=1") if since <= t <= until]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)

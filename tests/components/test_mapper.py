@@ -60,7 +60,7 @@ def run_mapper(tmp_path: Path, maps: Path, spec: Path) -> tuple[int, str, str]:
         for _ in range(4):
             p.run("drive 0.2 0 10", "drive 0 0.8 1.9635")
         p.run("disable", "wait 6")
-        assert p.sim()["nodes"] > 40
+        assert p.sim()["nodes"] > 20, "the async node keeps a node about every 0.36 m (shouldProcessScan + karto)"
         p.proc.send_signal(signal.SIGINT)
         code = p.proc.wait(timeout=120)
         assert p.proc.stdout is not None

@@ -18,7 +18,7 @@ import pytest
 
 from mapkeeper.components.notify import Notifier, setup_logging
 from tests.components.conftest import store_of, write_spec
-from tests.components.simctl import SimProcess, short_dir
+from tests.components.simctl import Datagrams, SimProcess, short_dir
 from tests.helpers import need
 
 
@@ -157,35 +157,6 @@ def test_logs_go_to_the_journal_only_when_journal_stream_says_so(monkeypatch: py
         root.setLevel(saved[0])
         for h in saved[1]:
             root.addHandler(h)
-
-
-class Datagrams:
-    """Every datagram on the notify socket with its arrival time, read by a thread."""
-
-    def __init__(self, s: socket.socket) -> None:
-        self.items: list[tuple[float, str]] = []
-        self._s = s
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                msg = self._s.recv(4096).decode()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            now = time.monotonic()
-            self.items.extend((now, line) for line in msg.split("\n"))
-
-    def kicks(self, since: float, until: float) -> list[float]:
-        return [t for t, line in list(self.items) if line == "WATCHDOG=1" and since <= t <= until]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5)
 
 
 def test_no_watchdog_gap_longer_than_half_watchdogsec_across_a_slow_load(

@@ -94,7 +94,10 @@ def test_plugged_in_the_spinning_wheels_add_nothing_and_nothing_is_saved(maps_di
     before = rig.store.kept_version()
     kept_nodes = len(read_graph(maps_dir / "room", SimParams()).nodes)
     rig.run("plug", "wait 1", "stand on", "enable", "drive 0 0.8 20", "disable", "wait 10")
-    assert len(rig.node.nodes) == kept_nodes, "localization adds no nodes, phantom or not"
+    # + 1: switching to mapping after the boot cleared the localization buffer and with it karto's last scan,
+    # so the next scan became a node (map_and_localization.cpp toggleMode, Mapper.cpp ClearLocalizationBuffer)
+    assert len(rig.node.nodes) == kept_nodes + 1, "localization adds no nodes, phantom or not"
+    assert not any(n.phantom for n in rig.node.nodes)
     assert rig.store.kept_version() == before
     assert rig.settled()["mapping"] is False and rig.settled()["plugged"] is True
 
@@ -164,12 +167,15 @@ def test_seed_order_node_loaded_the_graph_itself_and_the_supervisor_only_switche
     robot = SimRobot(truth=Pose(0.05, 0.02, 0.01))
     node = SimSlamToolbox(robot, SimParams(), map_file_name=str(maps_dir / "room"), map_start_pose=Pose(0.0, 0.0, 0.0))
     loaded = len(node.nodes)
+    assert not node.nodes[-1].spoiled, "the launch's first scan became a node near the right pose"
     rig = Rig(maps_dir, Policy(start_order="seed", stood_s=5.0), node=node)
-    rig.run("wait 3")
+    # the launch's first scan published its pose before the supervisor ran; a standing robot publishes
+    # no other (only processed scans do): the first scan processed on the way confirms it
+    rig.run("enable", "drive 0.1 0 3", "disable")
     assert "deserialize_map" not in node.calls
     assert node.calls[0] == "set_localization_mode"
     assert rig.settled()["mapping"] is True
-    assert len(node.nodes) == loaded, "only the launch's first scan became a node"
+    assert len(node.nodes) > loaded and not any(n.spoiled for n in node.nodes)
     assert rig.store.kept_version() == kept
 
 
@@ -216,7 +222,9 @@ def test_a_killed_slam_toolbox_is_noticed_and_its_successor_gets_the_kept_graph(
     v = rig.store.kept_version()
     assert v is not None and v != before and v.why == "after a drive"
     saved = read_graph(maps_dir / "room", SimParams()).nodes
-    assert len(saved) == kept + 5, "the kept graph and the drive after the restart: no scratch graph"
+    # the kept graph, the scan that became a node with the switch to mapping (the localization buffer and
+    # karto's last scan cleared) and the 1 m drive's five: no scratch graph
+    assert len(saved) == kept + 1 + 5, "the kept graph and the drive after the restart: no scratch graph"
     assert not any(n.spoiled for n in saved)
     assert 0.9 < v.driven_m < 1.1, "only the motion mapped by the new node counts"
 

@@ -10,6 +10,7 @@ import pytest
 from mapkeeper.components.backend import MatchType, Pose
 from mapkeeper.components.fit import MapIndex, scan_fit
 from mapkeeper.components.sim import ARCHIVE_SIGNATURE, SimGraphError, SimParams, SimRobot, SimSlamToolbox, read_graph
+from mapkeeper.components.simgraph import pair_tags
 from mapkeeper.components.slamview import (
     ADD,
     DELETEALL,
@@ -82,42 +83,87 @@ def test_serialize_in_localization_writes_nothing_yet_answers_zero(tmp_path: Pat
 
 
 def test_graph_sizes_match_the_seeds_first_room_map(tmp_path: Path) -> None:
-    _, base = make_map(tmp_path, nodes=160)
+    """The seed's first room map, 4.0 MB + 0.61 MB, is ~32 nodes of its lidar's 470 readings at real 2.6.10's
+    per-node sizes (tests/ros measured about 40 bytes a reading in each file)."""
+    _, base = make_map(tmp_path, nodes=32)
     pg = Path(base + ".posegraph").stat().st_size
     data = Path(base + ".data").stat().st_size
-    assert abs(pg - SEED_POSEGRAPH) / SEED_POSEGRAPH < 0.02, pg
-    assert abs(data - SEED_DATA) / SEED_DATA < 0.02, data
+    assert abs(pg - SEED_POSEGRAPH) / SEED_POSEGRAPH < 0.01, pg
+    assert abs(data - SEED_DATA) / SEED_DATA < 0.01, data
     head = Path(base + ".posegraph").read_bytes()[:40]
     assert head[8:30] == ARCHIVE_SIGNATURE and head[:1] == b"\x16", "22 serialization::archive 17"
     assert head[30:32] == (17).to_bytes(2, "little")
 
 
-def test_max_laser_range_sizes_the_correlation_grid() -> None:
-    at8 = SimParams(max_laser_range=8.0).grid_bytes()
-    at20 = SimParams(max_laser_range=20.0).grid_bytes()
-    assert 2.8e6 < at8 < 3.3e6
-    assert 15.0e6 < at20 < 18.0e6
+# measured on real 2.6.10 with the rendered slam.yaml (tests/ros/realdrive.py's robot, a synthetic straight
+# drive): (max_laser_range, readings) -> (.posegraph at 3, 5, 8 nodes), and the .data at the same counts
+REAL_SIZES = {
+    (8.0, 360): ((3436178, 3466072, 3510913), (45440, 74798, 118835)),
+    (8.0, 720): ((3509618, 3568312, 3656353), (88640, 146798, 234035)),
+    (20.0, 360): ((18027218, 18057112, 18101953), (45440, 74798, 118835)),
+    (4.0, 360): ((1233538, 1261720, 1303441), (44080, 71726, 112643)),
+}
+
+
+@pytest.mark.parametrize(("reach", "beams"), [(8.0, 360), (8.0, 720), (20.0, 360)])
+def test_graph_file_sizes_are_the_real_nodes(reach: float, beams: int) -> None:
+    """The fixed block (grids by max_laser_range) and the per-node records of real 2.6.10, within 0.1 %.
+    (At 4 m some of the synthetic room's readings were out of range, which the real node stores smaller.)"""
+    params = SimParams(max_laser_range=reach, beams=beams)
+    posegraph, data = REAL_SIZES[(reach, beams)]
+    for n, real_pg, real_data in zip((3, 5, 8), posegraph, data, strict=True):
+        assert params.grid_bytes() + n * params.posegraph_node_bytes() == pytest.approx(real_pg, rel=1e-3)
+        assert params.data_fixed_bytes() + n * params.data_node_bytes() == real_data
+    at4 = SimParams(max_laser_range=4.0, beams=360).grid_bytes() + 3 * SimParams(beams=360).posegraph_node_bytes()
+    assert at4 == pytest.approx(REAL_SIZES[(4.0, 360)][0][0], rel=1e-2)
 
 
 def test_graph_files_grow_with_the_nodes(tmp_path: Path) -> None:
     node, base = make_map(tmp_path, nodes=40)
     small = Path(base + ".posegraph").stat().st_size + Path(base + ".data").stat().st_size
+    before = len(node.nodes)
     drive(node, 0.2, 0.0, 10.0)
-    assert len(node.nodes) == 50
+    added = len(node.nodes) - before
+    assert added > 0
     assert node.serialize_map(base) == 0
     big = Path(base + ".posegraph").stat().st_size + Path(base + ".data").stat().st_size
-    assert big - small == 10 * (SimParams().posegraph_node_bytes() + SimParams().data_node_bytes())
+    assert big - small == added * (SimParams().posegraph_node_bytes() + SimParams().data_node_bytes())
+    p = SimParams()
+    assert Path(base + ".posegraph").stat().st_size == p.grid_bytes() + len(node.nodes) * p.posegraph_node_bytes()
+    assert Path(base + ".data").stat().st_size == p.data_fixed_bytes() + len(node.nodes) * p.data_node_bytes()
 
 
-def test_nodes_follow_minimum_travel_distance_and_heading() -> None:
+def test_the_kept_map_node_makes_nodes_by_karto_travel_and_heading() -> None:
+    """map_and_localization hands every scan to karto (laserCallback 137-160): a node per 0.2 m or 0.3 rad."""
     node = SimSlamToolbox(SimRobot(), SimParams(minimum_travel_distance=0.2, minimum_travel_heading=0.3))
     start = len(node.nodes)
     drive(node, 0.2, 0.0, 10.0)  # 2 m
     assert len(node.nodes) - start == 10
-    drive(node, 0.0, 0.3, 10.0)  # 3 rad
+    drive(node, 0.0, 0.31, 10.0)  # 3.1 rad: a node every 0.31 rad
     assert len(node.nodes) - start == 20
     drive(node, 0.0, 0.0, 30.0)  # standing adds nothing
     assert len(node.nodes) - start == 20
+
+
+def test_the_async_node_filters_scans_first_no_node_for_turning_on_the_spot() -> None:
+    """Measured on real 2.6.10 (async, rendered slam.yaml): 2 m straight at 0.2 m/s makes 6 nodes (the first
+    and one per 0.36 m: shouldProcessScan lets a scan through at 0.179 m, karto keeps every second one at
+    0.2 m), and 12 s turning on the spot at 0.8 rad/s (on a stand or not) makes none beyond the first."""
+    straight = SimSlamToolbox(SimRobot(), SimParams(), node="async")
+    drive(straight, 0.2, 0.0, 10.0)
+    assert len(straight.nodes) == 6
+    for stand in (False, True):
+        spin = SimSlamToolbox(SimRobot(), SimParams(), node="async")
+        drive(spin, 0.0, 0.8, 12.0, stand=stand)
+        assert len(spin.nodes) == 1
+
+
+def test_a_pose_is_published_only_for_a_processed_scan() -> None:
+    """publishPose is called for processed scans only (slam_toolbox_common.cpp 614): a standing robot gets none."""
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    assert [node.process_scan() for _ in range(20)] == [None] * 20
+    node.robot.move(0.25, 0.0, 1.0)
+    assert node.process_scan() is not None
 
 
 def test_spinning_wheels_on_a_stand_add_phantom_nodes() -> None:
@@ -136,7 +182,9 @@ def test_a_failed_deserialize_only_logs_and_leaves_a_tiny_scratch_graph(tmp_path
     assert count_graph(node.graph_markers() or []).nodes == 1, "the node's first scan: a scratch graph"
 
 
-def test_a_truncated_or_mismatched_pair_does_not_load(tmp_path: Path) -> None:
+def test_a_truncated_pair_does_not_load_a_mismatched_one_does(tmp_path: Path) -> None:
+    """A truncated .posegraph fails to load; a .posegraph beside another save's .data loads its own graph,
+    as on real 2.6.10 (tests/ros/test_sim_vs_real_start.py: serialization::read checks nothing across)."""
     node, base = make_map(tmp_path, nodes=20)
     pg = Path(base + ".posegraph")
     blob = pg.read_bytes()
@@ -149,8 +197,14 @@ def test_a_truncated_or_mismatched_pair_does_not_load(tmp_path: Path) -> None:
     drive(node, 0.2, 0.0, 2.0)
     node.serialize_map(base)
     Path(base + ".data").write_bytes(data)  # an older .data beside a newer .posegraph
-    with pytest.raises(SimGraphError, match=r"same save|truncated"):
-        read_graph(base, node.params)
+    loaded = read_graph(base, node.params)
+    assert len(loaded.nodes) == len(node.nodes) > 20
+    tags = pair_tags(base)
+    assert tags[0] != tags[1], "the simulator still knows they are not from one save"
+    fresh = SimSlamToolbox(SimRobot(), SimParams())
+    fresh.set_localization_mode(True)
+    fresh.deserialize_map(base, MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    assert len(fresh.nodes) == len(node.nodes)
 
 
 def test_a_crash_while_serializing_truncates_the_graph_in_place(tmp_path: Path) -> None:

@@ -8,7 +8,7 @@ import pytest
 
 from mapkeeper.components.backend import Pose
 from mapkeeper.components.fit import MapIndex, scan_fit
-from mapkeeper.components.slamview import StampRing, check_set_bool
+from mapkeeper.components.slamview import Mount, StampRing, StaticTree, check_set_bool
 from mapkeeper.errors import SlamError
 from tests.components.conftest import mapped_node
 
@@ -59,3 +59,59 @@ def test_a_pose_is_scored_against_the_scan_that_produced_it_not_the_newest() -> 
     for i in range(20):
         ring.put((200, i), [])
     assert len(ring) == 8 and ring.take((200, 0)) is None and ring.take((200, 19)) == []
+
+
+def test_endpoints_on_unknown_cells_neither_confirm_nor_refute_a_pose() -> None:
+    """While mapping, the scan sees walls /map shows only after its next update: those endpoints fall on
+    unknown cells and must not make a good pose look lost (they did on the real TurtleBot4 drive)."""
+    node = mapped_node()
+    grid, res, origin = node.occupancy()
+    half = grid.copy()
+    half[:, half.shape[1] // 2 :] = -1  # the right half of the room not mapped yet
+    index = MapIndex.build(half, res, origin)
+    kw = {"angle_min": 0.0, "angle_increment": 2 * math.pi / 360, "range_min": 0.12, "range_max": 8.0}
+    here = Pose(0.3, 0.4, 0.2)
+    right = scan_fit(index, here, room_scan(here), **kw)
+    assert right is not None and right > 0.9, right
+    wrong = scan_fit(index, Pose(-0.3, -0.9, 0.9), room_scan(here), **kw)
+    assert wrong is not None and wrong < 0.5, "endpoints on known free floor refute a wrong pose"
+    unknown = MapIndex.build(grid * 0 - 1, res, origin)
+    assert scan_fit(unknown, here, room_scan(here), **kw) is None, "nothing known: no score"
+
+
+@pytest.mark.parametrize("flipped", [False, True])
+def test_a_scan_is_scored_from_where_the_lidar_sits_on_the_base(flipped: bool) -> None:
+    """The pose is base_frame's; the readings are in the lidar's frame. The comprobo22 TurtleBot4's RPLIDAR sits
+    turned 90 deg about z (its /tf_static: base_link -> rplidar_link, q = (0, 0, 0.707, 0.707)); scored as if
+    it sat on the base, the real drive's scans fitted 0.03."""
+    node = mapped_node()
+    grid, res, origin = node.occupancy()
+    index = MapIndex.build(grid, res, origin)
+    tree = StaticTree()
+    half = math.sqrt(0.5)
+    if flipped:  # upside down (180 deg about x), then turned 90 deg: q = qz(90) * qx(180)
+        tree.add("base_link", "rplidar_link", (0.1, 0.0, 0.14), (half, half, 0.0, 0.0))
+    else:
+        tree.add("base_link", "rplidar_link", (0.1, 0.0, 0.14), (0.0, 0.0, half, half))
+    mount = tree.mount("base_link", "rplidar_link")
+    assert mount is not None
+    assert (round(mount.x, 6), round(mount.y, 6), round(math.degrees(mount.yaw), 6), mount.flipped) == (
+        0.1,
+        0.0,
+        90.0,
+        flipped,
+    )
+    robot = Pose(0.3, 0.4, 0.2)
+    sensor = mount.sensor_pose(robot)
+    ranges = room_scan(sensor)  # readings counter-clockwise from the sensor's heading in the floor plane
+    if flipped:  # an upside-down lidar reports them clockwise in its own frame
+        ranges = [ranges[0], *reversed(ranges[1:])]
+    inc = 2 * math.pi / 360
+    angle_min, angle_increment = mount.angles(0.0, inc)
+    kw = {"range_min": 0.12, "range_max": 8.0}
+    right = scan_fit(index, sensor, ranges, angle_min=angle_min, angle_increment=angle_increment, **kw)
+    as_if_on_base = scan_fit(index, robot, ranges, angle_min=0.0, angle_increment=inc, **kw)
+    assert right is not None and right > 0.9
+    assert as_if_on_base is not None and as_if_on_base < 0.5
+    assert tree.mount("base_link", "camera") is None, "no static link: not scored"
+    assert StaticTree().mount("base_link", "base_link") == Mount()

@@ -551,3 +551,24 @@ def test_a_save_failed_outside_the_graph_is_tried_again_later_a_refused_one_is_n
         assert [a.why for a in saves(d.advance(15.0, pose=here))] == expect
     logs = messages(d.actions, "error")
     assert not any("trying again" in m for m in logs), "a guard's verdict on the graph waits for the next drive"
+
+
+def test_a_pose_published_after_the_load_confirms_once_the_graph_check_passes() -> None:
+    """Only processed scans publish a pose (slam_toolbox_common.cpp 614): the one after the load is the only
+    one a standing robot gets, and it arrives before the graph markers; one from before the load never counts."""
+    core = Supervisor(Policy())
+    core.handle(Boot(0.0, START, "last_pose.json", KEPT))
+    core.handle(ModeResult(0.1, True, True))
+    core.handle(PoseEstimate(0.15, START, 0.9))  # on the scratch graph, before the load returned
+    core.handle(LoadResult(0.2, True))
+    assert core.waiting_for_graph and not core.confirmed
+    acts = core.handle(GraphMarkers(5.0, 105, 0, published=4.9))
+    assert core.graph_ok and not core.confirmed, "the pose from before the load is forgotten"
+    assert calls(acts) == []
+    core = Supervisor(Policy())
+    core.handle(Boot(0.0, START, "last_pose.json", KEPT))
+    core.handle(ModeResult(0.1, True, True))
+    core.handle(LoadResult(0.2, True))
+    core.handle(PoseEstimate(0.3, START, 0.9))  # the first scan processed after the load
+    acts = core.handle(GraphMarkers(5.0, 105, 0, published=4.9))
+    assert core.confirmed and calls(acts) == [SetMode(False)], "confirmed by it: mapping"
