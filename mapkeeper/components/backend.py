@@ -80,6 +80,11 @@ class SlamBackend(Protocol):
         """save_map (map_saver_cli -f NAME): 0 ok, 1 no map yet, 255 failure; absent in localization."""
         ...
 
+    def node_time(self) -> float | None:
+        """The newest time of slam_toolbox's own clock seen so far (a scan's stamp: sim time under
+        use_sim_time), None before the first scan. Stamps of what the node publishes compare with it."""
+        ...
+
     def publish_initial_pose(self, pose: Pose) -> None:
         """Publish /initialpose (heard only after set_localization_mode(true)).
 

@@ -110,25 +110,30 @@ class ModeResult:
 @dataclass(frozen=True)
 class LoadResult:
     """The answer to :class:`LoadGraph`: the deserialize_map call returned (its response is empty, so
-    ``ok`` only says the call went through; the graph markers published after it tell what loaded)."""
+    ``ok`` only says the call went through; the graph markers built after it tell what loaded).
+
+    ``node_time`` is the newest time of slam_toolbox's own clock the backend had seen when the call
+    returned (a scan's stamp), None when it had seen none.
+    """
 
     now: float
     ok: bool
     error: str = ""
+    node_time: float | None = None
 
 
 @dataclass(frozen=True)
 class GraphMarkers:
     """One /slam_toolbox/graph_visualization message, counted (:func:`.slamview.count_graph`).
 
-    ``published`` is when the node built it, on the event source's clock (the DELETEALL marker's stamp),
-    so that a message built before a load can never answer for the load.
+    ``stamp`` is when the node built it, on its own clock (the DELETEALL marker's header stamp): one
+    stamped before a load's ``node_time`` was built before the load returned and cannot answer for it.
     """
 
     now: float
     nodes: int
     localization: int
-    published: float
+    stamp: float | None = None
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,9 @@ slam_toolbox 2.6.10.
 - /slam_toolbox/graph_visualization (src/loop_closure_assistant.cpp 69-70: ``rclcpp::QoS(1)``,
   reliable and volatile) becomes :class:`~.messages.GraphMarkers`: permanent node markers only
   (:func:`.slamview.count_graph`), with the time the node built the message (the DELETEALL marker's
-  stamp, loop_closure_assistant.cpp 179) on this process's wall clock. This node follows slam_toolbox's
-  ``use_sim_time`` (read once from its parameter service) so that the two clocks compare; an age
-  outside 0..:data:`STAMP_TRUST_S` means they do not, and the receipt time is used instead.
+  stamp, ``node_->now()``, loop_closure_assistant.cpp 179). It is compared with :meth:`Ros2Slam.node_time`,
+  the newest scan stamp seen: both are slam_toolbox's clock (sim time under use_sim_time), so this node
+  needs no clock of its own for it (following sim time would mean a /clock subscription at 100 Hz).
 - The publishers of graph_visualization, by GID (rclpy/node.py get_publishers_info_by_topic,
   1893-1921), are watched every second (:class:`.slamview.IncarnationWatch`): a new GID is a new
   slam_toolbox process (:class:`~.messages.SlamPresence`).
@@ -43,11 +43,8 @@ from typing import TYPE_CHECKING, Any
 import rclpy
 from geometry_msgs.msg import Pose2D, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import ParameterType
-from rcl_interfaces.srv import GetParameters
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
@@ -80,10 +77,8 @@ SERVICE_WAIT_S = 5.0
 CALL_TIMEOUT_S = 30.0  # serializing a 13.5 MB graph on a Jetson takes seconds
 KEEPALIVE_STEP_S = 0.2
 WATCH_PERIOD_S = 1.0
-STAMP_TRUST_S = 30.0
 GRAPH_TOPIC = "/slam_toolbox/graph_visualization"
 CMD_VEL_TOPIC = "/cmd_vel"
-SLAM_NODE = "/slam_toolbox"
 
 
 def _yaw(q: Any) -> float:
@@ -118,12 +113,11 @@ class Ros2Slam:
         self._unmounted_warned: set[str] = set()
         self._watch = IncarnationWatch()
         self._next_watch = 0.0
-        self._clock_followed = False
+        self._node_time: float | None = None
         self._mode = n.create_client(SetBool, "/slam_toolbox/set_localization_mode")
         self._serialize = n.create_client(SerializePoseGraph, "/slam_toolbox/serialize_map")
         self._deserialize = n.create_client(DeserializePoseGraph, "/slam_toolbox/deserialize_map")
         self._save = n.create_client(SaveMap, "/slam_toolbox/save_map")
-        self._params = n.create_client(GetParameters, f"{SLAM_NODE}/get_parameters")
         volatile = QoSProfile(
             depth=10,
             history=HistoryPolicy.KEEP_LAST,
@@ -144,7 +138,9 @@ class Ros2Slam:
         n.create_subscription(TFMessage, "/tf_static", self._on_tf_static, latched)
         self._initialpose = n.create_publisher(PoseWithCovarianceStamped, spec.topics.initialpose, volatile)
         self._status = n.create_publisher(String, spec.topics.status, latched)
-        self._executor = MultiThreadedExecutor()
+        # one thread runs every callback (they share the node's mutually exclusive default group anyway);
+        # rclpy's MultiThreadedExecutor took a third more CPU for the same callbacks (bench_supervisor --ros)
+        self._executor = SingleThreadedExecutor()
         self._executor.add_node(n)
         self._spin = threading.Thread(target=self._executor.spin, name="rclpy", daemon=True)
         self._spin.start()
@@ -185,7 +181,9 @@ class Ros2Slam:
     # ---------------------------------------------------------------------------------- callbacks
 
     def _on_scan(self, msg: Any) -> None:
-        self._scans.put(_stamp_key(msg.header.stamp), msg)  # scored when its pose arrives
+        key = _stamp_key(msg.header.stamp)
+        self._scans.put(key, msg)  # scored when its pose arrives
+        self._node_time = key[0] + key[1] * 1e-9
 
     def _on_tf_static(self, msg: Any) -> None:
         for tr in msg.transforms:
@@ -255,11 +253,9 @@ class Ros2Slam:
         count = count_graph(
             GraphMarker(m.ns, int(m.id), int(m.type), int(m.action), float(m.color.g), len(m.points)) for m in markers
         )
-        now = time.time()
-        stamp = markers[0].header.stamp
-        age = (self._node.get_clock().now().nanoseconds - (stamp.sec * 1_000_000_000 + stamp.nanosec)) / 1e9
-        published = now - age if 0.0 <= age <= STAMP_TRUST_S else now
-        self._events.put(GraphMarkers(now, count.nodes, count.localization, published))
+        sec, nsec = _stamp_key(markers[0].header.stamp)
+        stamp = sec + nsec * 1e-9 if sec or nsec else None
+        self._events.put(GraphMarkers(time.time(), count.nodes, count.localization, stamp))
 
     # ------------------------------------------------------------------------------------ services
 
@@ -292,22 +288,10 @@ class Ros2Slam:
         """true = localization (creates /initialpose, removes save_map), false = mapping."""
         res = self._call(self._mode, SetBool.Request(data=localization), "set_localization_mode")
         check_set_bool(res.success, res.message, service="/slam_toolbox/set_localization_mode", data=localization)
-        if not self._clock_followed:
-            self._follow_clock()
 
-    def _follow_clock(self) -> None:
-        """Use sim time when slam_toolbox does, so that its marker stamps compare with this node's clock."""
-        try:
-            res = self._call(self._params, GetParameters.Request(names=["use_sim_time"]), "get_parameters")
-        except SlamError:
-            return  # the stamps then fall back to the receipt time
-        self._clock_followed = True
-        values = list(res.values)
-        if not values or values[0].type != ParameterType.PARAMETER_BOOL:
-            return
-        theirs = bool(values[0].bool_value)
-        if theirs != bool(self._node.get_parameter("use_sim_time").value):
-            self._node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, theirs)])
+    def node_time(self) -> float | None:
+        """The newest scan stamp seen (slam_toolbox's clock)."""
+        return self._node_time
 
     def deserialize_map(self, filename: str, match_type: MatchType, pose: Pose) -> None:
         """The response is empty: the graph markers published afterwards tell whether it loaded."""

@@ -270,7 +270,7 @@ class Runner:
             return LoadResult(self.source.clock(), False, str(exc))
         except OSError as exc:
             return LoadResult(self.source.clock(), False, f"the map store: {_os_error(exc)}")
-        return LoadResult(self.source.clock(), True)
+        return LoadResult(self.source.clock(), True, node_time=self.backend.node_time())
 
     def _save(self, a: Save) -> SaveResult:
         """serialize_map + save_map into the store's staging folder, then commit (verify + guards).

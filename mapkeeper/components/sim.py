@@ -165,6 +165,8 @@ class SimSlamToolbox:
         self.ignored_initial_poses = 0
         self.loop_closure_moves = 0
         self.incarnation = 0
+        self._stamp = 0.0
+        """The node's clock (scan stamps): scan periods since the simulation began."""
         self.logs: list[str] = []
         self.calls: list[str] = []
         self.last_status: dict[str, object] = {}
@@ -180,7 +182,6 @@ class SimSlamToolbox:
         self.initialpose_subscribed = False
         self._scans = 0
         self._processed = 0
-        self._stamp = 0.0
         self._first_measurement = True
         self._sps_last: Pose | None = None
         self._sps_t = 0.0
@@ -390,6 +391,10 @@ class SimSlamToolbox:
     def publish_status(self, record: dict[str, object]) -> None:
         """The simulator has no topics; the runner keeps the last record."""
         self.last_status = record
+
+    def node_time(self) -> float | None:
+        """The newest scan stamp (the node's clock)."""
+        return self._stamp if self._scans else None
 
     def graph_markers(self) -> list[GraphMarker] | None:
         """What publishGraph() would publish now (None: an empty graph publishes nothing); see slamview."""

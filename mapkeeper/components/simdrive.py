@@ -168,6 +168,7 @@ class SimDrive:
         self.robot = robot
         self.node = node
         self.t = start_t
+        self._t0 = start_t
         self.speed = speed
         self.on_stand = False
         self.stop_requested = False
@@ -259,7 +260,9 @@ class SimDrive:
 
     def _step(self) -> list[Event]:
         self.steps += 1
-        self.t += SCAN_PERIOD_S
+        # from the step count, not summed: 0.1 s steps summed at epoch magnitude drift by 1e-7 s each, and
+        # which step a period's boundary falls in would depend on the rounding
+        self.t = self._t0 + self.steps * SCAN_PERIOD_S
         out: list[Event] = []
         m = self._motion
         if m is not None:
@@ -281,7 +284,7 @@ class SimDrive:
             markers = self.node.graph_markers()
             if markers is not None:
                 n = count_graph(markers)
-                out.append(GraphMarkers(self.t, n.nodes, n.localization, self.t))
+                out.append(GraphMarkers(self.t, n.nodes, n.localization, self.node.node_time()))
         key = (self.robot.enabled, self.robot.plugged)
         if key != self._driver_key or self.t >= self._next_driver:
             self._driver_key = key

@@ -11,8 +11,9 @@ slam_toolbox 2.6.10 traps in FIELD_NOTES.md:
   ``seed`` = the node loaded map_file_name + map_start_pose itself at launch (its first scan already
   became a permanent node), the supervisor only makes the mode call. Either way the running graph is
   checked before it is trusted: a failed load leaves a scratch graph of a node or two. The check is the
-  first graph_visualization message *built after* the load returned (:class:`GraphMarkers`, its
-  ``published`` time), counting permanent node markers only (:func:`.slamview.count_graph`); none within
+  first graph_visualization message received and *built after* the load returned (its stamp against the
+  load's ``node_time``, both on slam_toolbox's clock), counting permanent node markers only
+  (:func:`.slamview.count_graph`); none within
   ``graph_wait_s`` is a failed load too (an empty graph publishes no markers at all). A pose published
   after the load returned is kept for when the check passes: a standing robot publishes no other.
 - A new slam_toolbox (:class:`SlamPresence` ``restarted``: launch respawned a node that died) starts in
@@ -72,32 +73,13 @@ from mapkeeper.components.messages import (
 )
 from mapkeeper.components.policy import Policy
 
-__all__ = [
-    "Action",
-    "Boot",
-    "DriverState",
-    "Event",
-    "GraphMarkers",
-    "LoadGraph",
-    "LoadResult",
-    "Log",
-    "MapMessage",
-    "ModeResult",
+__all__ = [  # noqa: RUF022 (the core's own names first, then the records it re-exports)
     "Policy",
-    "PoseEstimate",
-    "PoseLost",
-    "PublishStatus",
-    "Ready",
-    "RememberPose",
-    "Save",
-    "SaveResult",
-    "SetMode",
-    "Shutdown",
-    "SlamPresence",
-    "Stopped",
     "Supervisor",
-    "Tick",
-]
+    "Action", "Boot", "DriverState", "Event", "GraphMarkers", "LoadGraph", "LoadResult", "Log", "MapMessage",
+    "ModeResult", "PoseEstimate", "PoseLost", "PublishStatus", "Ready", "RememberPose", "Save", "SaveResult",
+    "SetMode", "Shutdown", "SlamPresence", "Stopped", "Tick",
+]  # fmt: skip
 
 _STILL_M = _STILL_RAD = 1e-3
 """Pose changes below these are numerical noise of a standing robot, not driving."""
@@ -116,11 +98,35 @@ class _LastSave:
 
 @dataclass(frozen=True)
 class _GraphWait:
-    """Waiting for a graph_visualization message built at or after ``since``, until ``deadline``."""
+    """Waiting for a graph_visualization message received after ``since`` and, when both stamps are known,
+    built at or after ``node_since`` (slam_toolbox's clock), until ``deadline``."""
 
     since: float
     deadline: float
     what: str
+    node_since: float | None = None
+
+    def after(self, now: float) -> bool:
+        """Whether an event received at ``now`` came after the load returned.
+
+        Strictly after: an event with the load's own time was taken before the load's result, so it was
+        built on the graph the load replaced. The simulator's step makes its scan, pose and markers before
+        the runner acts on the step's first event (a restart noticed in the step that also publishes the
+        markers: its load returns at the step's time). The ROS 2 backend stamps a callback at receipt, and
+        rclpy's executor runs ready subscriptions before a ready client's response in one wait
+        (rclpy/executors.py 648-670), whose future the load's result is read after.
+        """
+        return now > self.since
+
+    def answers(self, ev: GraphMarkers) -> bool:
+        """Whether ``ev`` was built after what is waited for.
+
+        The stamp test is not strict: while /clock stands still (a paused replay) node_->now() is the
+        newest /clock, which a scan's stamp can equal, and every later message carries that same stamp.
+        """
+        if not self.after(ev.now):
+            return False
+        return self.node_since is None or ev.stamp is None or ev.stamp >= self.node_since
 
 
 @dataclass
@@ -245,7 +251,7 @@ class Supervisor:
             # One from after the load returned is on the loaded graph (if it loaded): kept for the check,
             # because a standing robot publishes no other (only processed scans publish a pose)
             wait = self._graph_wait
-            if wait is not None and ev.now >= wait.since:
+            if wait is not None and wait.after(ev.now):
                 self._pose_after_load = ev
             return
         if self.mode == "mapping" and self._prev_mapping_pose is not None:
@@ -341,13 +347,13 @@ class Supervisor:
         if not ev.ok:
             self._graph_failed(ev.now, ev.error, out)
             return
-        self._graph_wait = _GraphWait(ev.now, ev.now + self.policy.graph_wait_s, "the load")
+        self._graph_wait = _GraphWait(ev.now, ev.now + self.policy.graph_wait_s, "the load", ev.node_time)
 
     def _on_markers(self, ev: GraphMarkers, out: list[Action]) -> None:
         if self._graph_nodes != ev.nodes:
             self._graph_nodes = ev.nodes
         wait = self._graph_wait
-        if wait is None or ev.published < wait.since:
+        if wait is None or not wait.answers(ev):
             return  # built before the load: it cannot tell whether the load worked
         self._graph_wait = None
         self._graph_busy = False

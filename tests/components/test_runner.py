@@ -15,7 +15,7 @@ from mapkeeper.components.posememory import read_pose_file
 from mapkeeper.components.runner import Runner
 from mapkeeper.components.sim import SimParams, SimRobot, SimSlamToolbox, read_graph
 from mapkeeper.components.simdrive import SimDrive
-from mapkeeper.components.supervisor import Boot, Policy, Supervisor
+from mapkeeper.components.supervisor import Boot, Event, GraphMarkers, Policy, SlamPresence, Supervisor
 from mapkeeper.store import MapStore
 from tests.components.conftest import store_of
 
@@ -32,6 +32,8 @@ class Rig:
         self.core = Supervisor(policy or Policy(stood_s=5.0, periodic_save_s=600.0))
         self.maps_dir = maps_dir
         self.statuses: list[dict[str, object]] = []
+        self.steps: list[list[Event]] = []
+        """The events of every simulator step, in the order the runner was fed them."""
 
     def settled(self) -> dict[str, object]:
         """The last status record before the shutdown began."""
@@ -41,6 +43,15 @@ class Rig:
         # the load is confirmed by the next graph marker message (one map_update_interval): then the lines
         scenario = ["speed 0", f"wait {GRAPH_SETTLE_S}", *lines, "stop"]
         drive = SimDrive(self.robot, self.node, start_t=1.8e9, speed=0.0, scenario=scenario)
+        poll = drive.poll
+
+        def recorded(timeout_s: float) -> list[Event]:
+            events = poll(timeout_s)
+            if events:
+                self.steps.append(events)
+            return events
+
+        drive.poll = recorded  # type: ignore[method-assign]
         runner = Runner(
             core=self.core,
             backend=self.node,
@@ -227,6 +238,28 @@ def test_a_killed_slam_toolbox_is_noticed_and_its_successor_gets_the_kept_graph(
     assert len(saved) == kept + 1 + 5, "the kept graph and the drive after the restart: no scratch graph"
     assert not any(n.spoiled for n in saved)
     assert 0.9 < v.driven_m < 1.1, "only the motion mapped by the new node counts"
+
+
+def test_a_restart_noticed_in_the_step_that_publishes_the_scratch_graph_still_loads_the_kept_one(
+    maps_dir: Path,
+) -> None:
+    """test_day's flake, pinned down: the new node is noticed in the very step that publishes its one-node
+    scratch graph's markers (every map_update_interval, 5 s). The runner loads the kept graph while feeding
+    the step's first event (the presence change); the step's markers, fed after it, were built before the
+    load and must not fail it."""
+    rig = Rig(maps_dir)
+    kept = len(read_graph(maps_dir / "room", SimParams()).nodes)
+    # the graph check waits GRAPH_SETTLE_S = 6 s (step 60); start-slam then runs just before step 100
+    # (t0 + 10 s), which is a marker step
+    rig.run("kill-slam", "wait 3.85", "start-slam", "wait 12")
+    [step] = [s for s in rig.steps if any(isinstance(e, SlamPresence) and e.change == "restarted" for e in s)]
+    [markers] = [e for e in step if isinstance(e, GraphMarkers)]
+    assert markers.nodes == 1, "the precondition: the restart and the scratch graph's markers in one step"
+    states = [r["state"] for r in rig.statuses]
+    assert "no map" not in states, states
+    assert rig.node.calls.count("deserialize_map") == 2, "loaded once into each process, no retry"
+    last = rig.settled()
+    assert last["state"] == "ready" and isinstance(last["graph_nodes"], int) and last["graph_nodes"] >= kept
 
 
 def test_a_load_waits_for_the_store_lock_a_bounded_time(maps_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:

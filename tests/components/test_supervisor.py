@@ -63,14 +63,14 @@ class Driver:
                 if isinstance(a, SetMode):
                     queue.append(ModeResult(self.t, a.localization, self.mode_ok, "" if self.mode_ok else "timeout"))
                 elif isinstance(a, LoadGraph):
-                    queue.append(LoadResult(self.t, True))
+                    queue.append(LoadResult(self.t, True, node_time=self.t))
                 elif isinstance(a, Save):
                     assert self.core.mode == "mapping", "a save was decided outside mapping mode"
                     detail = "graph ok, image ok" if self.save_ok else "refused: disk full"
                     queue.append(SaveResult(self.t, a.why, self.save_ok, detail, self.save_transient))
             if not queue and self.core.waiting_for_graph and self.markers:
-                # the node's next graph_visualization message, built after the load
-                queue.append(GraphMarkers(self.t, self.nodes, 0, self.t))
+                # the node's next graph_visualization message, built and received after the load
+                queue.append(GraphMarkers(self.t + 0.01, self.nodes, 0, stamp=self.t + 0.01))
         self.actions.extend(out)
         return out
 
@@ -140,7 +140,7 @@ def test_seed_order_only_makes_the_mode_call_and_checks_the_graph() -> None:
     after = core.handle(ModeResult(0.1, True, True))
     assert calls(after) == []
     assert core.waiting_for_graph, "the graph the node loaded at launch is checked by its markers"
-    core.handle(GraphMarkers(5.0, 105, 0, 5.0))
+    core.handle(GraphMarkers(5.0, 105, 0, stamp=5.0))
     assert core.graph_ok and core.state == "placing"
 
 
@@ -442,14 +442,34 @@ def test_a_marker_message_built_before_the_load_cannot_answer_for_it() -> None:
     d.markers = False
     d.boot()
     assert d.core.waiting_for_graph and d.core.state == "loading"
-    # the kept graph's markers, but built before the load returned (a message in flight, or an old one)
-    d.send(GraphMarkers(d.t + 0.05, 105, 0, published=d.t - 0.5))
+    # the kept graph's markers, received after the load but built before it returned (a message in flight)
+    d.send(GraphMarkers(d.t + 0.05, 105, 0, stamp=d.t - 0.5))
+    assert d.core.waiting_for_graph and not d.core.graph_ok
+    # one received before the load returned never answers, whatever its stamp
+    d.send(GraphMarkers(d.t - 0.1, 105, 0, stamp=d.t + 0.5))
     assert d.core.waiting_for_graph and not d.core.graph_ok
     # the first one built after the load shows the scratch graph the failed load left
-    acts = d.send(GraphMarkers(d.t + 5.0, 1, 0, published=d.t + 4.9))
+    acts = d.send(GraphMarkers(d.t + 5.0, 1, 0, stamp=d.t + 4.9))
     assert d.core.state == "no map" and not d.core.graph_ok
     [err] = messages(acts, "error")
     assert "1 node(s) after the load" in err
+
+
+def test_a_marker_message_and_a_pose_with_the_loads_own_time_were_taken_before_it() -> None:
+    """test_day's flake: a restart noticed in the simulator step that also publishes the scratch graph's
+    markers and a pose. The runner loads the kept graph while feeding the step's first event, so the load
+    returns at the step's time; the step's markers (1 node) and pose, fed next, came before the load."""
+    core = Supervisor(Policy())
+    core.handle(Boot(0.0, START, "last_pose.json", KEPT))
+    core.handle(ModeResult(0.0, True, True))
+    core.handle(LoadResult(0.0, True, node_time=0.0))
+    core.handle(PoseEstimate(0.0, Pose(0.0, 0.0, 0.0), 0.9))  # on the scratch graph
+    acts = core.handle(GraphMarkers(0.0, 1, 0, stamp=0.0))
+    assert core.waiting_for_graph and core.state == "loading", "not an answer for the load"
+    assert messages(acts, "error") == []
+    acts = core.handle(GraphMarkers(5.0, 105, 0, stamp=5.0))  # the next one, built after the load
+    assert core.graph_ok and not core.confirmed, "the scratch graph's pose is not kept for the check"
+    assert calls(acts) == []
 
 
 def test_no_marker_message_after_the_load_is_a_failed_load_and_retried() -> None:
@@ -471,7 +491,7 @@ def test_localization_buffer_vertices_do_not_make_a_scratch_graph_pass() -> None
     d = Driver(Policy(min_loaded_nodes=2))
     d.markers = False
     d.boot()
-    d.send(GraphMarkers(d.t + 5.0, 1, 10, published=d.t + 5.0))
+    d.send(GraphMarkers(d.t + 5.0, 1, 10, stamp=d.t + 5.0))
     assert d.core.state == "no map"
 
 
@@ -498,7 +518,7 @@ def test_a_restarted_node_gets_the_safe_start_again_at_the_last_confirmed_pose()
     [warn] = messages(acts, "warning")
     assert "slam_toolbox restarted" in warn and "last confirmed pose" in warn and "lost with the old node" in warn
     assert calls(d.advance(3.0, pose=here)) == [], "its scratch graph's poses are never trusted"
-    d.send(GraphMarkers(d.t, 105, 0, published=d.t))
+    d.send(GraphMarkers(d.t, 105, 0, stamp=d.t))
     assert graph_ok(d)
     d.pose(pose=here)
     assert mode_of(d) == "mapping"
@@ -560,15 +580,15 @@ def test_a_pose_published_after_the_load_confirms_once_the_graph_check_passes() 
     core.handle(Boot(0.0, START, "last_pose.json", KEPT))
     core.handle(ModeResult(0.1, True, True))
     core.handle(PoseEstimate(0.15, START, 0.9))  # on the scratch graph, before the load returned
-    core.handle(LoadResult(0.2, True))
+    core.handle(LoadResult(0.2, True, node_time=0.2))
     assert core.waiting_for_graph and not core.confirmed
-    acts = core.handle(GraphMarkers(5.0, 105, 0, published=4.9))
+    acts = core.handle(GraphMarkers(5.0, 105, 0, stamp=4.9))
     assert core.graph_ok and not core.confirmed, "the pose from before the load is forgotten"
     assert calls(acts) == []
     core = Supervisor(Policy())
     core.handle(Boot(0.0, START, "last_pose.json", KEPT))
     core.handle(ModeResult(0.1, True, True))
-    core.handle(LoadResult(0.2, True))
+    core.handle(LoadResult(0.2, True, node_time=0.2))
     core.handle(PoseEstimate(0.3, START, 0.9))  # the first scan processed after the load
-    acts = core.handle(GraphMarkers(5.0, 105, 0, published=4.9))
+    acts = core.handle(GraphMarkers(5.0, 105, 0, stamp=4.9))
     assert core.confirmed and calls(acts) == [SetMode(False)], "confirmed by it: mapping"
