@@ -11,6 +11,8 @@ robot:
   ros_distro: humble
   workspace: /home/burgerbarn/ros2_ws
   package: rosorin_base
+  ros_domain_id: 0                     # every unit that runs ROS gets ROS_DOMAIN_ID and RMW_IMPLEMENTATION
+  rmw_implementation: rmw_fastrtps_cpp # Humble's default (the seed names none)
 
 lidar:
   model: COIN-D6
@@ -105,3 +107,15 @@ topics:
   map: /map
   driver_state: /rosorin_board_driver/state
   status: /nav/status
+  cmd_vel: /cmd_vel
+
+navigation:
+  # The seed's own config/nav2.yaml is in the field report only with its keepout lines (filters:
+  # [keepout_filter] on the global costmap), which render merges from keepout: above. Nav2 nodes not named
+  # in nav2_params run with nav2_bringup humble's params/nav2_params.yaml block; put the robot's own in with
+  # `mapkeeper import --nav2 config/nav2.yaml`.
+  nav2_params: {}
+  autostart: true          # "Nav2 started straight away (autostart: True)"
+  respawn_delay_s: 2.0     # a died node is started again after 2 s (nav2_bringup's respawn_delay)
+  service_timeout_s: 60.0
+  explore_timeout_s: 3600.0

@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import posixpath
 import re
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BeforeValidator, Field, Strict
 
 __all__ = [
+    "NAV2_PARAM",
     "AbsPath",
     "Bytes",
+    "DomainId",
     "FrameId",
     "HostName",
     "Meters",
@@ -29,6 +31,8 @@ __all__ = [
     "PackageName",
     "ParamName",
     "Ratio",
+    "RespawnDelay",
+    "RmwImplementation",
     "SafeName",
     "Seconds",
     "StrictChoice",
@@ -46,6 +50,9 @@ _FRAME = re.compile(r"[A-Za-z_][A-Za-z0-9_/]*")
 _HOST = re.compile(r"[A-Za-z0-9][A-Za-z0-9.-]*")
 _PACKAGE = re.compile(r"[a-z][a-z0-9_]*")
 _PARAM = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+# rcl joins nested keys with '.' (parse.c 665-725), and Nav2 files also write them joined
+# (`BaseObstacle.scale: 0.02`): a Nav2 parameter name is dot-separated parameter names.
+NAV2_PARAM = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*")
 # C0 controls (NUL, TAB, LF, CR, ESC ...), DEL, C1 controls (NEL ...), and the Unicode line and
 # paragraph separators, which YAML 1.1 and str.splitlines() treat as line breaks too.
 _CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
@@ -195,6 +202,27 @@ PackageName = Annotated[
 
 ParamName = Annotated[Text, _schema(_PARAM), _pattern(_PARAM, "a ROS parameter name (letters, digits, '_')")]
 """A ROS parameter name (a key of slam.overrides)."""
+
+# ROS 2 maps a domain to UDP ports 7400 + 250 * domain (+ 2 per participant, DDS-RTPS 9.6.1.1); on Linux
+# the kernel hands out ephemeral ports from 32768, so above domain 101 the ports of a domain's
+# participants can collide with them (docs.ros.org Humble, "The ROS_DOMAIN_ID", "Choosing a domain ID").
+DOMAIN_ID_MAX = 101
+
+DomainId = Annotated[int, Strict(), Field(ge=0, le=DOMAIN_ID_MAX)]
+"""A ROS_DOMAIN_ID that is safe on Linux (0 to 101): nodes talk only to nodes of the same domain."""
+
+RmwImplementation = Literal[
+    "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp", "rmw_cyclonedds_cpp", "rmw_connextdds", "rmw_gurumdds_cpp"
+]
+"""An RMW_IMPLEMENTATION of ROS 2 Humble (rmw_fastrtps_cpp is the default that rmw_implementation picks when
+none is set: rmw_implementation_cmake/cmake/get_default_rmw_implementation.cmake 33-41)."""
+
+RESPAWN_DELAY_MAX_S = 5.0
+"""Half of Nav2 humble's lifecycle manager ``bond_respawn_max_duration`` default (10 s,
+nav2_lifecycle_manager/src/lifecycle_manager.cpp:45): a server must be back well within it."""
+
+RespawnDelay = Annotated[float, Strict(), Field(gt=0, le=RESPAWN_DELAY_MAX_S, allow_inf_nan=False)]
+"""Seconds ``ros2 launch`` waits before it starts a died node again (launch_ros Node ``respawn_delay``)."""
 
 # Numbers are strict (Strict()): YAML's `true` is not 1.0 and a quoted "0.5" is not a number; an integer
 # is still accepted where a float is expected.

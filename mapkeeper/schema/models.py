@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
 from mapkeeper.schema._types import (
     AbsPath,
     Bytes,
+    DomainId,
     FrameId,
     HostName,
     Meters,
@@ -26,6 +27,8 @@ from mapkeeper.schema._types import (
     PackageName,
     ParamName,
     Ratio,
+    RespawnDelay,
+    RmwImplementation,
     SafeName,
     Seconds,
     StrictChoice,
@@ -46,6 +49,8 @@ __all__ = [
     "Lidar",
     "MappingPolicy",
     "Maps",
+    "Nav2Node",
+    "Navigation",
     "ParamValue",
     "RobotInfo",
     "RobotSpec",
@@ -77,6 +82,16 @@ class RobotInfo(_Model):
     workspace: AbsPath = Field(description="colcon workspace that holds the generated package files")
     package: PackageName = Field(
         description="ROS package (in the workspace) that installs config/ and launch/ (REP 144 name)",
+    )
+    ros_domain_id: DomainId = Field(
+        0,
+        description="ROS_DOMAIN_ID of every unit that runs ROS (0-101): nodes only see nodes of the same domain, "
+        "and a unit does not read the login shell's ~/.bashrc where it is usually set",
+    )
+    rmw_implementation: RmwImplementation = Field(
+        "rmw_fastrtps_cpp",
+        description="RMW_IMPLEMENTATION of every unit that runs ROS (Humble's default: rmw_fastrtps_cpp); nodes "
+        "of different DDS implementations do not reliably talk to each other",
     )
 
 
@@ -342,6 +357,66 @@ class Topics(_Model):
         "/rosorin_board_driver/state", description="std_msgs/String JSON with enabled / plugged"
     )
     status: TopicName = Field("/nav/status", description="std_msgs/String JSON status record")
+    cmd_vel: TopicName = Field(
+        "/cmd_vel", description="velocity commands the robot's driver obeys (Nav2's velocity_smoother output)"
+    )
+
+
+Nav2Node = Literal[
+    "controller_server",
+    "local_costmap",
+    "smoother_server",
+    "planner_server",
+    "global_costmap",
+    "behavior_server",
+    "bt_navigator",
+    "bt_navigator_navigate_through_poses_rclcpp_node",
+    "bt_navigator_navigate_to_pose_rclcpp_node",
+    "waypoint_follower",
+    "velocity_smoother",
+]
+"""The Nav2 nodes the navigation launch files start (nav2_bringup humble navigation_launch.py 43-49, 114-183),
+with the costmaps (/local_costmap/local_costmap in the controller_server, /global_costmap/global_costmap in
+the planner_server) and bt_navigator's two helper nodes, as nav2_bringup's params/nav2_params.yaml names them."""
+
+
+class Navigation(_Model):
+    """Nav2 as the navigation launch files start it: the robot's own parameters, start-up and restarts."""
+
+    # keys and values are checked by mapkeeper.schema.nav2 at every nesting level (names, control characters,
+    # rcl's types), with their own file lines; the models only know a node's parameters are a mapping
+    nav2_params: dict[Nav2Node, dict[Any, Any]] = Field(
+        default_factory=dict,
+        description="the robot's own Nav2 parameters per node, as in its Nav2 parameter file without "
+        "ros__parameters (nested keys or keys joined by '.'; `mapkeeper import --nav2 FILE` writes them). A node "
+        "named here gets exactly these (plus the values render derives: frames, use_sim_time, the keepout "
+        "filter); a node left out gets nav2_bringup humble's params/nav2_params.yaml block",
+    )
+    autostart: bool = Field(
+        True, description="the lifecycle manager brings Nav2 up at launch (nav_slam.launch.py always does)"
+    )
+    respawn_delay_s: RespawnDelay = Field(
+        2.0,
+        description="seconds before ros2 launch restarts a died node (slam_toolbox, Nav2, keepout servers); "
+        "nav2_bringup uses 2.0",
+    )
+    service_timeout_s: Seconds = Field(
+        60.0, description="longest wait of explore_run.sh for one slam_toolbox service call or for the services"
+    )
+    explore_timeout_s: Seconds = Field(
+        3600.0, description="longest exploration run; a run stopped by it is cut short and its map is not kept"
+    )
+
+    @field_validator("nav2_params", mode="before")
+    @classmethod
+    def _check_blocks(cls, v: Any) -> Any:
+        # the values are checked against Nav2's types by mapkeeper.schema.nav2 (with file lines); here only
+        # the shape: a node's parameters are a mapping, as in a parameter file
+        if isinstance(v, dict):
+            for node, params in v.items():
+                if not isinstance(params, dict):
+                    raise ValueError(f"{node}: a node's parameters are a mapping of name: value")
+        return v
 
 
 class RobotSpec(_Model):
@@ -357,6 +432,11 @@ class RobotSpec(_Model):
     keeping: Keeping = Field(default_factory=Keeping)
     services: Services
     topics: Topics = Field(default_factory=Topics)
+    navigation: Navigation | None = Field(
+        None,
+        description="Nav2 (the robot's own parameters, start-up, restarts); without it Nav2 runs on nav2_bringup "
+        "humble's stock parameters, with a warning",
+    )
 
     @model_validator(mode="before")
     @classmethod

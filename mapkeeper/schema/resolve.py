@@ -219,6 +219,12 @@ def _kept_problem(name: str, value: Any, spec: RobotSpec) -> Finding | None:
                 "map_start_at_dock is ignored without map_file_name, which start_order safe never passes "
                 "(the supervisor deserializes the kept graph at the start pose)",
             )
+        return Finding(
+            where,
+            "map_start_at_dock never takes effect with start_order seed: nav.launch.py always passes "
+            "map_start_pose, and slam_toolbox 2.6.10 reads map_start_at_dock only when map_start_pose is not set "
+            "(src/slam_toolbox_common.cpp:336-360); the start pose comes from last_pose.json / home_pose.json",
+        )
     return None
 
 

@@ -220,6 +220,16 @@ def test_map_start_at_dock_is_ignored_in_the_safe_order() -> None:
     assert "ignored without map_file_name" in _error(_kept("map_start_at_dock", True))
 
 
+def test_map_start_at_dock_never_takes_effect_in_the_seed_order() -> None:
+    """nav.launch.py (seed order) always passes map_start_pose, which 2.6.10 reads before map_start_at_dock
+    (src/slam_toolbox_common.cpp:341-357): the dock setting could never act, so it is refused."""
+    patch = _kept("map_start_at_dock", True)
+    patch["slam"]["start_order"] = "seed"
+    msg = _error(patch)
+    assert "slam.kept_map_parameters.map_start_at_dock: map_start_at_dock never takes effect" in msg
+    assert "slam_toolbox_common.cpp:336-360" in msg
+
+
 def test_launch_only_parameters_are_refused_in_slam_yaml_and_kept_parameters() -> None:
     assert "would also reach the mapping node" in _error(_override("map_file_name", "/x/room"))
     assert "written by the navigation launch" in _error(_kept("map_start_pose", [0.0, 0.0, 0.0]))
