@@ -13,12 +13,9 @@ formatted by the filters registered in :func:`environment`.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import os
 import re
-import stat
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -27,8 +24,21 @@ from typing import TYPE_CHECKING, Any
 
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
-from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.mapfolder import HISTORY, MapFolder
+from mapkeeper.rendertree import (
+    MANIFEST,
+    ChangedFile,
+    Drift,
+    check_tree,
+    diff_tree,
+    file_mode,
+    manifest,
+    write_tree,
+)
+from mapkeeper.schema.models import Navigation
+from mapkeeper.schema.nav2 import resolve_nav2
+from mapkeeper.schema.nav2_nodes import LIFECYCLE_MANAGER, LIFECYCLE_NODES, NAV2_BRINGUP, NODES, PROCESSES
+from mapkeeper.store.version import MANIFEST as VERSION_MANIFEST
 
 if TYPE_CHECKING:
     import jinja2
@@ -42,9 +52,11 @@ __all__ = [
     "ChangedFile",
     "Drift",
     "Generator",
+    "check_tree",
     "context",
     "diff_tree",
     "environment",
+    "file_mode",
     "manifest",
     "render",
     "render_generator",
@@ -52,7 +64,13 @@ __all__ = [
 ]
 
 TEMPLATES = Path(__file__).with_name("templates")
-MANIFEST = "MANIFEST.json"
+LAUNCH_FILES = ("slam.launch.py", "nav.launch.py", "nav_slam.launch.py")
+
+IDENTITY_KEYS = {"kept": "identity", "mask": "map_identity"}
+"""Where the launch file finds the two identities it compares: the kept version's manifest.json
+(``identity``, mapkeeper/store/version.py Version.to_json) and the mask's ``.mapid`` sidecar
+(``map_identity``, mapkeeper/store/identity.py stamp_identity); tests/render/test_keepout_identity.py
+runs the rendered check against a folder the store made."""
 
 ON_ROBOT = {
     "venv": "/opt/mapkeeper/venv",
@@ -62,9 +80,7 @@ ON_ROBOT = {
 }
 """Where things live on the robot (shared with the playbooks; see CONTRACTS.md)."""
 
-_CACHE_FORMAT = 2
-_EXECUTABLE = 0o755
-_REGULAR = 0o644
+_CACHE_FORMAT = 3
 
 
 @dataclass(frozen=True)
@@ -80,8 +96,12 @@ def _outputs_slam(ctx: Mapping[str, Any]) -> dict[str, str]:
     return {"config/slam.yaml": "config/slam.yaml.j2"}
 
 
+def _outputs_nav2(ctx: Mapping[str, Any]) -> dict[str, str]:
+    return {"config/nav2.yaml": "config/nav2.yaml.j2"}
+
+
 def _outputs_launch(ctx: Mapping[str, Any]) -> dict[str, str]:
-    return {f"launch/{n}": f"launch/{n}.j2" for n in ("slam.launch.py", "nav.launch.py", "nav_slam.launch.py")}
+    return {f"launch/{n}": f"launch/{n}.j2" for n in LAUNCH_FILES}
 
 
 def _outputs_keepout(ctx: Mapping[str, Any]) -> dict[str, str]:
@@ -101,6 +121,7 @@ GENERATORS: dict[str, Generator] = {
     g.name: g
     for g in (
         Generator("slam_yaml", _outputs_slam),
+        Generator("nav2", _outputs_nav2),
         Generator("launch", _outputs_launch),
         Generator("keepout", _outputs_keepout),
         Generator("systemd", _outputs_systemd),
@@ -145,7 +166,11 @@ _SINGLE_QUOTABLE = re.compile(r"[\x20-\x7e\xa0-\ud7ff\ue000-\ufffd]*")
 
 
 def _yaml_str(value: str) -> str:
-    if _PLAIN.fullmatch(value) and not value.endswith(":") and value.lower() not in _RESERVED:
+    from mapkeeper.schema.rclscalar import rcl_scalar
+
+    # rcl types a plain scalar itself (parse.c get_value 74-207): `inf` or `nan` would reach a node as a double
+    plain_for_rcl = rcl_scalar(value, quoted=False)[0] == "string"
+    if _PLAIN.fullmatch(value) and not value.endswith(":") and value.lower() not in _RESERVED and plain_for_rcl:
         return value
     if _SINGLE_QUOTABLE.fullmatch(value):
         return "'" + value.replace("'", "''") + "'"
@@ -165,6 +190,39 @@ def py_literal(value: Any) -> str:
     if isinstance(value, bool | int | float | str):
         return repr(value)
     raise TypeError(f"no Python literal for {type(value).__name__}")
+
+
+def ros_block(params: Mapping[str, Any], node_keys: tuple[str, ...] | list[str]) -> str:
+    """One node's block of a ROS 2 parameter file: ``node_keys`` then ``ros__parameters``, nested by '.'.
+
+    rcl joins nested keys with '.' (parse.c 665-725), so ``a.b: 1`` and ``a: {b: 1}`` are one parameter;
+    the block is written nested, as Nav2's own files are. A name that is also the prefix of others (``a`` and
+    ``a.b``) stays joined at its parent's level.
+    """
+    lines: list[str] = []
+    for depth, key in enumerate(node_keys):
+        lines.append(f"{'  ' * depth}{key}:")
+    base = len(node_keys)
+    lines.append(f"{'  ' * base}ros__parameters:")
+    tree: dict[str, Any] = {}
+    leaves: set[str] = set(params)
+    for name, value in params.items():
+        parts = name.split(".")
+        # nested under every prefix that is no parameter itself; from the first one that is, joined
+        cut = next((i for i in range(1, len(parts)) if ".".join(parts[:i]) in leaves), len(parts))
+        node = tree
+        for part in parts[: cut - 1]:
+            node = node.setdefault(part, {})
+        node[".".join(parts[cut - 1 :])] = value
+    stack: list[tuple[int, str, Any]] = [(base + 1, k, v) for k, v in reversed(tree.items())]
+    while stack:
+        depth, key, value = stack.pop()
+        if isinstance(value, dict):
+            lines.append(f"{'  ' * depth}{key}:")
+            stack.extend((depth + 1, k, v) for k, v in reversed(value.items()))
+        else:
+            lines.append(f"{'  ' * depth}{key}: {yaml_value(value)}")
+    return "\n".join(lines)
 
 
 def trailing_comment(comment: str) -> str:
@@ -197,6 +255,7 @@ _FILTERS: dict[str, Callable[..., Any]] = {
     "py": py_literal,
     "trailing_comment": trailing_comment,
     "sh": shell_word,
+    "ros_block": ros_block,
 }
 
 
@@ -242,6 +301,107 @@ def environment() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------------- context
 
 
+def _paths(loaded: LoadedSpec, folder: MapFolder) -> dict[str, Any]:
+    """Every on-robot path a rendered file names (absolute: units and launch files expand nothing)."""
+    robot, maps = loaded.spec.robot, loaded.spec.maps
+    d = maps.directory
+    ros_prefix = f"/opt/ros/{robot.ros_distro}"
+    package_dir = f"{robot.workspace}/src/{robot.package}"
+    config = f"{package_dir}/config"
+    return {
+        "maps": d,
+        "kept": f"{d}/{maps.kept}",
+        "live": f"{d}/{maps.live}",
+        "original": f"{d}/{maps.original}",
+        "keepout_mask": f"{d}/{folder.keepout_mask_name}",
+        "keepout_mask_id": str(MapFolder.identity_file(folder.keepout_mask)),
+        "kept_manifest": f"{folder.current}/{VERSION_MANIFEST}",
+        "last_pose": f"{d}/{maps.last_pose}",
+        "home_pose": f"{d}/{maps.home_pose}",
+        "history": f"{d}/{HISTORY}",
+        "ros_setup": f"{ros_prefix}/setup.bash",
+        "ws_setup": f"{robot.workspace}/install/setup.bash",
+        "ros_prefix": ros_prefix,
+        "ros_python": f"{ros_prefix}/lib/python3.10/site-packages:{ros_prefix}/local/lib/python3.10/dist-packages",
+        "ros_lib": f"{ros_prefix}/lib/aarch64-linux-gnu:{ros_prefix}/lib/x86_64-linux-gnu:{ros_prefix}/lib",
+        "setup_dir": f"{robot.home}/setup",
+        "cli": ON_ROBOT["cli"],
+        "spec": f"{ON_ROBOT['spec_dir']}/{robot.name}.yaml",
+        # The package folder is where the deploy puts config/ and launch/; the launch files open their
+        # configuration there by absolute path, so nothing depends on what the package's setup.py installs.
+        "package_dir": package_dir,
+        "slam_params": f"{config}/slam.yaml",
+        "nav2_params": f"{config}/nav2.yaml",
+        "keepout_params": f"{config}/keepout.yaml",
+        "launch": {n: f"{package_dir}/launch/{n}" for n in LAUNCH_FILES},
+    }
+
+
+_NAV2_SOURCES = {
+    "spec": "the robot's own (navigation.nav2_params)",
+    "stock": "nav2_bringup's params/nav2_params.yaml",
+}
+
+
+def _nav2_context(loaded: LoadedSpec) -> dict[str, Any]:
+    """Nav2's rendered parameters, its launched servers and their lifecycle manager (schema.nav2)."""
+    spec = loaded.spec
+    nav = spec.navigation or Navigation()
+    resolved = resolve_nav2(spec)
+    cmd_vel = spec.topics.cmd_vel
+    servers = [
+        {
+            "name": p.name,
+            "package": p.package,
+            "executable": p.executable,
+            # the smoother's output is the robot's own cmd_vel topic (navigation_launch.py 182-183)
+            "remappings": [(a, cmd_vel if b == "cmd_vel" else b) for a, b in p.remap_cmd_vel],
+        }
+        for p in PROCESSES
+    ]
+    return {
+        "blocks": [
+            {
+                "keys": list(i.yaml_path),
+                "params": resolved.blocks[i.key],
+                "source": _NAV2_SOURCES[resolved.sources[i.key]],
+            }
+            for i in NODES
+        ],
+        "sources": resolved.sources,
+        "stock_version": NAV2_BRINGUP,
+        "keepout": resolved.keepout,
+        "servers": servers,
+        "lifecycle_manager": LIFECYCLE_MANAGER,
+        # nav2_lifecycle_manager/src/lifecycle_manager.cpp:42-46, written out: a respawned server is
+        # noticed by its broken bond and the stack brought up again once all servers answer
+        "lifecycle": {
+            "node_names": list(LIFECYCLE_NODES),
+            "bond_timeout": 4.0,
+            "attempt_respawn_reconnection": True,
+            "bond_respawn_max_duration": 10.0,
+        },
+        "autostart": nav.autostart,
+        "respawn_delay": float(nav.respawn_delay_s),
+        "service_timeout": _seconds(nav.service_timeout_s),
+        "explore_timeout": _seconds(nav.explore_timeout_s),
+    }
+
+
+def _launch_opens(paths: Mapping[str, Any], keepout_enabled: bool) -> dict[str, list[str]]:
+    """launch file -> every path it opens whenever it starts (what the deploy must have put in place).
+
+    Files in the maps folder that a launch file only looks for (the keepout mask and its identity, the
+    kept version's manifest, the pose files: ``os.path.exists`` / ``try``) are not listed.
+    """
+    nav = [paths["slam_params"], paths["nav2_params"]]
+    return {
+        "launch/slam.launch.py": [paths["slam_params"]],
+        "launch/nav.launch.py": [*nav, paths["keepout_params"]] if keepout_enabled else nav,
+        "launch/nav_slam.launch.py": nav,
+    }
+
+
 def context(loaded: LoadedSpec) -> dict[str, Any]:
     """Every value the templates print, computed once from the spec (its slam set was resolved by the loader)."""
     spec = loaded.spec
@@ -249,12 +409,9 @@ def context(loaded: LoadedSpec) -> dict[str, Any]:
     robot = spec.robot
     maps = spec.maps
     services = spec.services
-    d = maps.directory
     folder = MapFolder.from_maps(maps)
-    ros_setup = f"/opt/ros/{robot.ros_distro}/setup.bash"
-    ws_setup = f"{robot.workspace}/install/setup.bash"
-    spec_on_robot = f"{ON_ROBOT['spec_dir']}/{robot.name}.yaml"
-    supervise = [ON_ROBOT["cli"], "supervise", "--spec", spec_on_robot]
+    paths = _paths(loaded, folder)
+    supervise = [ON_ROBOT["cli"], "supervise", "--spec", paths["spec"]]
     if services.supervisor_backend == "sim":
         supervise.append("--sim")
     kept_params: dict[str, Any] = dict(slam.kept_map_parameters)
@@ -264,7 +421,6 @@ def context(loaded: LoadedSpec) -> dict[str, Any]:
         "exploration": services.exploration,
         "supervisor": services.supervisor,
     }
-    ros_prefix = f"/opt/ros/{robot.ros_distro}"
     header_lines = [
         f"DO NOT EDIT: generated by mapkeeper {__version__} from the spec of robot {robot.name} "
         f"(sha256 {loaded.short_hash}).",
@@ -294,30 +450,36 @@ def context(loaded: LoadedSpec) -> dict[str, Any]:
             "kept_map_parameters": kept_params,
             "changes": slam.changes,
         },
+        "nav2": _nav2_context(loaded),
         "maps": maps,
         "names": folder.to_json(),
-        "paths": {
-            "maps": d,
-            "kept": f"{d}/{maps.kept}",
-            "live": f"{d}/{maps.live}",
-            "original": f"{d}/{maps.original}",
-            "keepout_mask": f"{d}/{folder.keepout_mask_name}",
-            "last_pose": f"{d}/{maps.last_pose}",
-            "home_pose": f"{d}/{maps.home_pose}",
-            "history": f"{d}/{HISTORY}",
-            "ros_setup": ros_setup,
-            "ws_setup": ws_setup,
-            "ros_prefix": ros_prefix,
-            "ros_python": f"{ros_prefix}/lib/python3.10/site-packages:{ros_prefix}/local/lib/python3.10/dist-packages",
-            "ros_lib": f"{ros_prefix}/lib/aarch64-linux-gnu:{ros_prefix}/lib/x86_64-linux-gnu:{ros_prefix}/lib",
-            "setup_dir": f"{robot.home}/setup",
-            "cli": ON_ROBOT["cli"],
-            "spec": spec_on_robot,
-        },
+        "identity_keys": IDENTITY_KEYS,
+        "paths": paths,
+        "launch_opens": _launch_opens(paths, spec.keepout.enabled),
+        "ros_env": {"ROS_DOMAIN_ID": str(robot.ros_domain_id), "RMW_IMPLEMENTATION": robot.rmw_implementation},
+        "hardening": _hardening(paths, robot.home),
         "supervise": supervise,
         "watchdog": _time_span(services.watchdog_s),
         "ros_backend": services.supervisor_backend == "ros2",
     }
+
+
+def _hardening(paths: Mapping[str, Any], home: str) -> dict[str, dict[str, Any]]:
+    """What each ROS unit may write and use (templates/systemd/_ros_hardening.j2 says why for each)."""
+    return {
+        # the robot's own driver, lidar reader and EKF: its devices, and its home (the driver keeps its state
+        # there, e.g. the seed's ~/battery/plugged.json)
+        "base": {"writable": [home], "private_devices": False, "own_code": True},
+        # slam_toolbox writes the graphs the supervisor asks for into the store's staging folder
+        "navigation": {"writable": [paths["maps"]], "private_devices": True, "own_code": False},
+        # the robot's own explorer, nav_slam.launch.py and `mapkeeper maps commit-remap`
+        "exploration": {"writable": [paths["maps"]], "private_devices": True, "own_code": True},
+    }
+
+
+def _seconds(seconds: float) -> int:
+    """Whole seconds for `timeout` and the scripts (at least 1: `timeout 0` would wait for ever)."""
+    return max(1, math.ceil(seconds))
 
 
 def _time_span(seconds: float) -> str:
@@ -361,12 +523,6 @@ def render_generator(name: str, ctx: Mapping[str, Any], env: jinja2.Environment 
     return out
 
 
-def manifest(files: Mapping[str, str]) -> str:
-    """MANIFEST.json: relative path -> sha256 of each rendered file (sorted, one trailing newline)."""
-    digests = {p: hashlib.sha256(t.encode("utf-8")).hexdigest() for p, t in sorted(files.items()) if p != MANIFEST}
-    return json.dumps(digests, indent=2, sort_keys=True) + "\n"
-
-
 def render(loaded: LoadedSpec) -> dict[str, str]:
     """Every file of the robot, plus MANIFEST.json, sorted by path. Pure: no I/O besides reading templates."""
     ctx = context(loaded)
@@ -376,113 +532,6 @@ def render(loaded: LoadedSpec) -> dict[str, str]:
         files.update(render_generator(name, ctx, env))
     files[MANIFEST] = manifest(files)
     return dict(sorted(files.items()))
-
-
-def file_mode(path: str) -> int:
-    """Scripts are executable; everything else is a plain file."""
-    return _EXECUTABLE if path.startswith("scripts/") else _REGULAR
-
-
-def write_tree(files: Mapping[str, str], out: Path) -> list[Path]:
-    """Write rendered ``files`` under ``out`` atomically (each file: temp + fsync + rename)."""
-    out = Path(out)
-    for rel in files:
-        if rel.startswith("/") or ".." in Path(rel).parts:
-            raise RenderError(f"refusing to write outside the output folder: {rel}")
-    written: list[Path] = []
-    folders: dict[Path, None] = {}
-    for rel in sorted(files):
-        target = out / rel
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            # each file is fsynced before its rename; each folder's entries are made durable once, below
-            atomic_write_text(target, files[rel], mode=file_mode(rel), sync_dir=False)
-        except OSError as exc:
-            raise RenderError(f"cannot write {rel}: {exc.strerror or exc}", path=out) from None
-        written.append(target)
-        folders[target.parent] = None
-    for folder in folders:
-        fsync_dir(folder)
-    return written
-
-
-@dataclass(frozen=True)
-class ChangedFile:
-    """A file whose deployed text differs from the rendered one."""
-
-    path: str
-    diff: str
-    hand_edited: bool
-
-
-@dataclass(frozen=True)
-class Drift:
-    """What differs between rendered files and a folder of deployed ones."""
-
-    changed: tuple[ChangedFile, ...]
-    missing: tuple[str, ...]
-    added: tuple[str, ...]
-
-    @property
-    def clean(self) -> bool:
-        """True when the folder holds exactly what would be rendered."""
-        return not (self.changed or self.missing or self.added)
-
-    def to_json(self) -> dict[str, Any]:
-        """One JSON-able document."""
-        return {
-            "drift": not self.clean,
-            "changed": [{"path": c.path, "hand_edited": c.hand_edited, "diff": c.diff} for c in self.changed],
-            "missing": list(self.missing),
-            "added": list(self.added),
-        }
-
-
-def _deployed_manifest(folder: Path) -> dict[str, str]:
-    try:
-        data = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
-
-
-def diff_tree(files: Mapping[str, str], folder: Path) -> Drift:
-    """Compare rendered ``files`` with ``folder``; hand edits are flagged against the folder's own MANIFEST.json."""
-    import difflib
-
-    deployed = _deployed_manifest(folder)
-    changed: list[ChangedFile] = []
-    missing: list[str] = []
-    for rel in sorted(files):
-        target = folder / rel
-        try:
-            mode = target.stat().st_mode
-        except FileNotFoundError:
-            missing.append(rel)
-            continue
-        if not stat.S_ISREG(mode):  # a folder, a FIFO (reading it would wait for ever), a device
-            kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-            note = f"{folder}/{rel}: is {kind}; render writes a file here\n"
-            changed.append(ChangedFile(rel, note, rel in deployed))
-            continue
-        current = target.read_bytes()
-        want = files[rel].encode("utf-8")
-        if current == want:
-            continue
-        digest = hashlib.sha256(current).hexdigest()
-        hand_edited = rel != MANIFEST and rel in deployed and deployed[rel] != digest
-        text = current.decode("utf-8", errors="replace")
-        diff = "".join(
-            difflib.unified_diff(
-                text.splitlines(keepends=True),
-                files[rel].splitlines(keepends=True),
-                fromfile=f"{folder}/{rel}",
-                tofile=f"rendered/{rel}",
-            )
-        )
-        changed.append(ChangedFile(rel, diff, hand_edited))
-    added = sorted(p for p in deployed if p not in files and (folder / p).exists())
-    return Drift(tuple(changed), tuple(missing), tuple(added))
 
 
 if __name__ == "__main__":  # pragma: no cover - debugging aid: python -m mapkeeper.render SPEC

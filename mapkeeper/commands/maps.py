@@ -53,6 +53,16 @@ def _growth(v: Version, older: Version | None, kept_name: str) -> str:
     return f"{d / 1e6:+.2f} MB{pct}"
 
 
+def _keepout_status(store: MapStore) -> dict[str, Any] | None:
+    """Whether navigation serves the keepout mask: only one stamped with the kept identity (nav.launch.py's
+    keepout_check, mapkeeper/templates/launch/nav.launch.py.j2, applies the same rule at every start)."""
+    mask = store.keepout_mask
+    if not mask.exists():
+        return None
+    kept, made_for = store.identity(), store.identity_of(mask)
+    return {"mask": str(mask), "served": kept is not None and made_for == kept, "made_for": made_for, "kept": kept}
+
+
 def _list(args: argparse.Namespace) -> int:
     from mapkeeper import printer
 
@@ -72,6 +82,7 @@ def _list(args: argparse.Namespace) -> int:
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
                 "legacy_files": [str(p) for p in store.legacy_files()],
+                "keepout": _keepout_status(store),
                 "versions": docs,
             }
         )
@@ -105,6 +116,14 @@ def _list(args: argparse.Namespace) -> int:
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
+    keepout = _keepout_status(store)
+    if keepout is not None and not keepout["served"]:
+        made_for = keepout["made_for"] or "(no identity: no readable .mapid sidecar)"
+        printer.warn(
+            f"{keepout['mask']} was made for map {made_for}, not the kept map {keepout['kept']}: navigation starts "
+            "without it (a mask in another map's frame forbids the wrong places); make a new one, or "
+            "`mapkeeper maps stamp` it if it was made on the kept map"
+        )
     if not versions:
         printer.line("no versions yet: install the first map with `mapkeeper maps install-first NAME`")
     return 0

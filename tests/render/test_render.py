@@ -18,11 +18,12 @@ from mapkeeper import __version__
 from mapkeeper.errors import RenderError, SpecError
 from mapkeeper.render import MANIFEST, context, environment, render, render_generator, write_tree
 from mapkeeper.schema import LoadedSpec
-from tests.helpers import REPO, run_cli
+from tests.helpers import REPO, need_tool, run_cli
 
 RENDERED = [
     "MANIFEST.json",
     "config/keepout.yaml",
+    "config/nav2.yaml",
     "config/slam.yaml",
     "launch/nav.launch.py",
     "launch/nav_slam.launch.py",
@@ -326,13 +327,17 @@ def test_start_up_imports_nothing_heavy(tmp_path: Path, command: str) -> None:
 
 
 def test_templates_hold_no_logic_beyond_loops_and_ifs() -> None:
+    """Loops and ifs only; a partial (``_name.j2``) shared by several templates is included as text, with the
+    one value that differs per includer named by ``with`` (the hardening of each unit, Nav2's node set)."""
     import re
 
     from mapkeeper.render import TEMPLATES
 
-    allowed = {"for", "endfor", "if", "elif", "else", "endif"}
+    allowed = {"for", "endfor", "if", "elif", "else", "endif", "include", "with", "endwith"}
     templates = sorted(TEMPLATES.rglob("*.j2"))
-    assert len(templates) == 11
+    assert len(templates) == 15
+    partials = {p.name for p in templates if p.name.startswith("_")}
+    assert partials == {"_nav2.py.j2", "_ros_env.j2", "_ros_hardening.j2"}
     for path in templates:
         tags = re.findall(r"{%-?\s*(\w+)", path.read_text(encoding="utf-8"))
         assert set(tags) <= allowed, f"{path.name}: {set(tags) - allowed}"
@@ -360,3 +365,54 @@ def test_an_unwritable_output_folder_is_a_clear_error(tmp_path: Path) -> None:
     assert r.code == 2
     assert f"error: {blocker}: cannot write" in r.err
     assert "Traceback" not in r.err
+
+
+def test_a_tree_too_long_for_the_filesystem_is_refused_before_the_first_write(tmp_path: Path) -> None:
+    """Issue 14.8: a unit name that passes validation (200 characters) under a deep --out makes the systemd
+    paths longer than PATH_MAX; render wrote config/ and launch/ first and then failed. Now nothing is written."""
+    spec = tmp_path / "robot.yaml"
+    name = "u" * 200
+    spec.write_text((REPO / "specs" / "rosorin.yaml").read_text().replace("base: rosorin-base", f"base: {name}"))
+    assert run_cli("validate", spec).code == 0
+    deep = tmp_path
+    while len(str(deep)) < 4096 - len(f"/out/systemd/{name}.service") - 20:
+        deep = deep / ("d" * 200)
+    deep.mkdir(parents=True)  # os.makedirs goes one level at a time: each call's path stays under PATH_MAX
+    out = deep / "out"
+    r = run_cli("render", spec, "--out", out)
+    assert r.code == 2, r.err
+    assert "cannot write the rendered files (nothing was written)" in r.err
+    assert f"systemd/{name}.service: " in r.err and "over PATH_MAX (4096)" in r.err
+    assert "Traceback" not in r.err
+    assert not out.exists()
+
+
+def test_a_read_only_output_folder_is_refused_before_the_first_write(tmp_path: Path) -> None:
+    """A folder this user may not write (or, as root, a read-only filesystem): nothing is written at all."""
+    out = tmp_path / "ro"
+    out.mkdir()
+    if os.geteuid() != 0:
+        out.chmod(0o555)
+        r = run_cli("render", "specs/rosorin.yaml", "--out", out / "robot")
+        out.chmod(0o755)
+        code, err = r.code, r.err
+        why = f"{out} is not writable for this user"
+    else:  # root may write any folder: a read-only tmpfs in a mount namespace of its own
+        unshare = need_tool("unshare")
+        script = (
+            f"mount -t tmpfs -o ro tmpfs {out} && {sys.executable} -m mapkeeper render specs/rosorin.yaml "
+            f"--out {out}/robot; echo rc=$?"
+        )
+        proc = subprocess.run(
+            [unshare, "--mount", "--propagation", "private", "sh", "-c", script],
+            cwd=REPO,
+            env=dict(os.environ, PYTHONPATH=str(REPO)),
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        code, err = (2 if "rc=2" in proc.stdout else -1), proc.stderr
+        why = f"{out} is on a read-only filesystem"
+    assert code == 2, err
+    assert "cannot write the rendered files (nothing was written)" in err and why in err, err
+    assert list(out.iterdir()) == []

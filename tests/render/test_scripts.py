@@ -9,7 +9,9 @@ for and what it hands to `mapkeeper maps commit-remap`.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -46,11 +48,22 @@ def robot(tmp_path: Path, spec_with: Callable[[dict[str, Any]], LoadedSpec]) -> 
     return out
 
 
-def _run(script: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    full = {k: v for k, v in os.environ.items() if not k.startswith(("MAPKEEPER", "REMAP", "EXPLORE"))}
+def _clean_env(env: dict[str, str] | None = None) -> dict[str, str]:
+    drop = ("MAPKEEPER", "REMAP", "EXPLORE", "INVOCATION_ID", "LOGS_DIRECTORY")
+    full = {k: v for k, v in os.environ.items() if not k.startswith(drop)}
     full["MAPKEEPER"] = "/nonexistent/mapkeeper"
     full.update(env or {})
-    return subprocess.run(["bash", str(script)], capture_output=True, text=True, env=full, timeout=60, check=False)
+    return full
+
+
+def _run_args(script: Path, args: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        ["bash", str(script), *args], capture_output=True, text=True, env=_clean_env(env), timeout=60, check=False
+    )
+
+
+def _run(script: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return _run_args(script, [], env)
 
 
 def test_install_live_map_needs_the_first_map(robot: Path, tmp_path: Path) -> None:
@@ -114,24 +127,43 @@ if [ "$1" = launch ]; then
   echo "launch started" >>"$STUB_LOG"
   while :; do sleep 0.05; done
 fi
+if [ "$1 $2" = "service list" ]; then
+  if [ "${SERVICES_APPEAR:-1}" = 1 ] && grep -q "launch started" "$STUB_LOG"; then
+    printf '/slam_toolbox/deserialize_map\n/slam_toolbox/serialize_map\n'
+  fi
+  exit 0
+fi
 if [ "$1 $2" = "service call" ]; then
+  [ "${SERVICE_HANGS:-0}" = 1 ] && exec sleep 1000
   arg=$5
   case "$3" in
     /slam_toolbox/serialize_map)
       f=${arg#\{filename: }; f=${f%\}}
       if [ "${SERIALIZE_WRITES:-1}" = 1 ]; then printf graph >"$f.posegraph"; printf data >"$f.data"; fi
-      echo "response: result=0" ;;
+      echo "response:"; echo "slam_toolbox.srv.SerializePoseGraph_Response(result=${SERIALIZE_RESULT:-0})" ;;
     /slam_toolbox/save_map)
       n=${arg#\{name: \{data: }; n=${n%\}\}}
       printf 'P5\n1 1\n255\n\376' >"$n.pgm"; printf 'image: x.pgm\n' >"$n.yaml"
-      echo "response: result=0" ;;
+      echo "response:"; echo "slam_toolbox.srv.SaveMap_Response(result=0)" ;;
   esac
 fi
+"""
+
+# `systemctl is-active UNIT` answers 0 for the units named in $ACTIVE_UNITS, else 3 (inactive).
+_SYSTEMCTL = r"""#!/bin/bash
+echo "systemctl $*" >>"$STUB_LOG"
+if [ "$1" = is-active ]; then
+  unit=${!#}
+  case " ${ACTIVE_UNITS:-} " in *" $unit "*) exit 0 ;; esac
+  exit 3
+fi
+exit 0
 """
 
 
 # Like a real explorer, the stand-in waits for navigation (here: the launch stand-in) to be up.
 _WAIT_FOR_LAUNCH = 'for _ in $(seq 200); do grep -q "launch started" "$STUB_LOG" 2>/dev/null && break; sleep 0.05; done'
+NAV_SLAM = "/home/burgerbarn/ros2_ws/src/rosorin_base/launch/nav_slam.launch.py"
 
 
 @pytest.fixture
@@ -142,7 +174,7 @@ def explore_env(tmp_path: Path) -> dict[str, str]:
     log = tmp_path / "calls.log"
     stubs = {
         "ros2": _ROS2,
-        "systemctl": '#!/bin/bash\necho "systemctl $*" >>"$STUB_LOG"\n[ "$1" = is-active ] && exit 3\nexit 0\n',
+        "systemctl": _SYSTEMCTL,
         "sudo": '#!/bin/bash\necho "sudo $*" >>"$STUB_LOG"\n"$@"\n',
         "mapkeeper": '#!/bin/bash\necho "mapkeeper $* :: $(ls "${@: -1}" | tr "\\n" " ")" >>"$STUB_LOG"\n',
     }
@@ -167,11 +199,29 @@ def _calls(env: dict[str, str]) -> list[str]:
     return p.read_text().splitlines() if p.exists() else []
 
 
+def test_explore_run_prepare_stops_navigation_only_for_a_mapping_run(
+    robot: Path, tmp_path: Path, explore_env: dict[str, str]
+) -> None:
+    """The unit's ExecStartPre=+ step: `systemctl stop` returns once the units have stopped (bounded by
+    `timeout`), so nav_slam's slam_toolbox never starts beside navigation's, which may still be stopping."""
+    r = _run_args(robot / "scripts/explore_run.sh", ["--prepare"], explore_env)
+    assert r.returncode == 0, r.stderr
+    assert _calls(explore_env) == ["systemctl stop rosorin-mapkeeper.service rosorin-nav.service"]
+    assert not [c for c in _calls(explore_env) if c.startswith("ros2")]
+
+    Path(explore_env["STUB_LOG"]).unlink()
+    (tmp_path / "maps" / "room_live.yaml").write_text("image: room_live.pgm\n")
+    r = _run_args(robot / "scripts/explore_run.sh", ["--prepare"], explore_env)
+    assert r.returncode == 0, r.stderr
+    assert _calls(explore_env) == [], "exploring on the running navigation leaves it running"
+
+
 def test_explore_run_remap_writes_the_kept_pose_graph(robot: Path, tmp_path: Path, explore_env: dict[str, str]) -> None:
     r = _run(robot / "scripts/explore_run.sh", explore_env)
     assert r.returncode == 0, r.stderr
     calls = _calls(explore_env)
-    assert "ros2 launch rosorin_base nav_slam.launch.py" in calls
+    assert f"ros2 launch {NAV_SLAM}" in calls
+    assert "ros2 service list --no-daemon" in calls, "it waited for slam_toolbox's services"
     [serialize] = [c for c in calls if "serialize_map" in c]
     stage = serialize.split("{filename: ")[1].rstrip("}").rsplit("/", 1)[0]
     assert Path(stage).parent == tmp_path / "maps"
@@ -201,14 +251,89 @@ def test_explore_run_refuses_a_graph_that_was_not_written(robot: Path, explore_e
     assert not [c for c in _calls(explore_env) if c.startswith("mapkeeper ")]
 
 
-def test_explore_run_on_an_existing_map_does_not_remap(
+def test_explore_run_refuses_a_failed_serialize(robot: Path, explore_env: dict[str, str]) -> None:
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "SERIALIZE_RESULT": "255", "SERIALIZE_WRITES": "0"})
+    assert r.returncode == 1
+    assert "/slam_toolbox/serialize_map failed" in r.stderr and "result=255" in r.stderr
+    assert not [c for c in _calls(explore_env) if c.startswith("mapkeeper ")]
+
+
+@pytest.mark.parametrize(
+    ("env", "message", "code"),
+    [
+        ({"SERVICE_HANGS": "1"}, "ros2 service call /slam_toolbox/serialize_map gave no answer within 2 s", 1),
+        ({"SERVICES_APPEAR": "0"}, "slam_toolbox's services did not appear within 2 s", 1),
+        ({"EXPLORE_CMD": "sleep 100", "EXPLORE_TIMEOUT": "2"}, "ran out of its 2 s", 124),
+    ],
+    ids=["service-call-hangs", "services-never-appear", "exploration-never-ends"],
+)
+def test_every_wait_of_explore_run_is_bounded(
+    robot: Path, explore_env: dict[str, str], env: dict[str, str], message: str, code: int
+) -> None:
+    """The seed's `ros2 service call` waited for ever for a service that was not there; every wait is bounded."""
+    start = time.monotonic()
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "SERVICE_TIMEOUT": "2", **env})
+    assert r.returncode == code, r.stderr
+    assert message in r.stderr
+    assert time.monotonic() - start < 30
+    assert not [c for c in _calls(explore_env) if c.startswith("mapkeeper ")]
+    assert "launch stopped" in _calls(explore_env)
+
+
+def test_explore_run_stops_everything_and_keeps_nothing_on_sigterm(
+    robot: Path, tmp_path: Path, explore_env: dict[str, str]
+) -> None:
+    """KillMode=mixed sends SIGTERM to the script alone: it must stop the explorer and ros2 launch itself."""
+    marker = tmp_path / "explorer.pid"
+    env = {**_clean_env(explore_env), "EXPLORE_CMD": f"echo $$ >{marker}; exec sleep 100"}
+    proc = subprocess.Popen(["bash", str(robot / "scripts/explore_run.sh")], env=env, stderr=subprocess.PIPE, text=True)
+    for _ in range(200):
+        if marker.exists() and marker.read_text().strip():
+            break
+        time.sleep(0.05)
+    explorer = int(marker.read_text())
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143
+    assert "stopped (SIGTERM): nothing is kept" in err
+    calls = _calls(explore_env)
+    assert "launch stopped" in calls
+    assert not [c for c in calls if "serialize_map" in c or c.startswith("mapkeeper ")]
+    with pytest.raises(ProcessLookupError):
+        os.kill(explorer, 0)
+
+
+def test_explore_run_on_an_existing_map_explores_on_the_running_navigation(
     robot: Path, tmp_path: Path, explore_env: dict[str, str]
 ) -> None:
     (tmp_path / "maps" / "room_live.yaml").write_text("image: room_live.pgm\n")
-    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "EXPLORE_CMD": "true"})
+    env = {**explore_env, "EXPLORE_CMD": "true", "ACTIVE_UNITS": "rosorin-nav.service rosorin-mapkeeper.service"}
+    r = _run(robot / "scripts/explore_run.sh", env)
     assert r.returncode == 0, r.stderr
-    assert not [c for c in _calls(explore_env) if c.startswith("ros2")]
+    assert "exploring on the running navigation (rosorin-nav.service)" in r.stdout
+    assert not [c for c in _calls(explore_env) if c.startswith(("ros2", "sudo", "systemctl stop"))]
+
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, "EXPLORE_CMD": "true"})
+    assert r.returncode == 1
+    assert "rosorin-nav.service is not running, so there is nothing to explore on" in r.stderr
 
     r = _run(robot / "scripts/explore_run.sh", {**explore_env, "REMAP": "1"})
     assert r.returncode == 0, r.stderr
     assert any("serialize_map" in c for c in _calls(explore_env))
+
+
+def test_explore_run_by_hand_stops_navigation_but_under_the_unit_refuses_a_running_one(
+    robot: Path, explore_env: dict[str, str]
+) -> None:
+    active = {"ACTIVE_UNITS": "rosorin-nav.service rosorin-mapkeeper.service"}
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, **active, "EXPLORE_CMD": "true"})
+    assert r.returncode == 0, r.stderr
+    calls = _calls(explore_env)
+    assert "sudo systemctl stop rosorin-mapkeeper.service" in calls
+    assert calls.index("sudo systemctl stop rosorin-nav.service") < calls.index(f"ros2 launch {NAV_SLAM}")
+
+    Path(explore_env["STUB_LOG"]).unlink()
+    r = _run(robot / "scripts/explore_run.sh", {**explore_env, **active, "INVOCATION_ID": "0123abcd"})
+    assert r.returncode == 1
+    assert "is running again: a second slam_toolbox must not map" in r.stderr
+    assert not [c for c in _calls(explore_env) if c.startswith(("ros2", "sudo"))]
