@@ -1,0 +1,1 @@
+"""The ROS 2 Humble build (test scaffolding): rosbuild.py, its patches, ignore and package lists."""
