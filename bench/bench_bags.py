@@ -3,7 +3,7 @@
     /work/venv/bin/python -m bench.bench_bags [--size-gb 1.0] [--dir /tmp] [--keep]
 
 Generates a rosbag2 (version 8, sqlite3, Humble's default) of at least ``--size-gb`` of LaserScan
-(1440 beams with intensities, 10 Hz), Odometry (--odom-hz, default 50) and TF (odom -> base_link, map -> odom,
+(1440 beams with intensities, 10 Hz), Odometry (--odom-hz, default 50) and TF (odom -> BASE, map -> odom,
 same rate) from a robot driving laps of a walled room (ray-cast scans, matching odometry), then runs,
 each in its own child process, in this order:
 
@@ -38,6 +38,7 @@ BEAMS = 1440
 SCAN_HZ = 10
 LAP_S = 28.0  # one lap of the circle; scans repeat exactly every lap
 RADIUS = 1.3
+BASE = "base_footprint"  # stock slam_toolbox's base_frame, so that `bag check` without --spec passes
 
 
 def _generate(path: Path, size_bytes: int, odom_hz: int = 50) -> dict[str, int]:
@@ -103,7 +104,7 @@ def _generate(path: Path, size_bytes: int, odom_hz: int = 50) -> dict[str, int]:
         ts.serialize_cdr(
             t["nav_msgs/msg/Odometry"](
                 header=header("odom"),
-                child_frame_id="base_link",
+                child_frame_id=BASE,
                 pose=t["geometry_msgs/msg/PoseWithCovariance"](
                     pose=t["geometry_msgs/msg/Pose"](
                         position=t["geometry_msgs/msg/Point"](x=1.25, y=0.0, z=0.0), orientation=quat(0.0)
@@ -118,7 +119,7 @@ def _generate(path: Path, size_bytes: int, odom_hz: int = 50) -> dict[str, int]:
         )
     )
     odom_pose_at = odom_tpl.find(struct.pack("<d", 1.25))
-    tf_odom = bytearray(tf_msg("odom", "base_link"))
+    tf_odom = bytearray(tf_msg("odom", BASE))
     tf_map = bytearray(tf_msg("map", "odom"))
     tf_pose_at = len(tf_odom) - 56  # translation + rotation are the last 7 doubles
     pose = struct.Struct("<7d")
@@ -135,7 +136,7 @@ def _generate(path: Path, size_bytes: int, odom_hz: int = 50) -> dict[str, int]:
         static = t["tf2_msgs/msg/TFMessage"](
             transforms=[
                 t["geometry_msgs/msg/TransformStamped"](
-                    header=t["std_msgs/msg/Header"](stamp=stamp(START_NS), frame_id="base_link"),
+                    header=t["std_msgs/msg/Header"](stamp=stamp(START_NS), frame_id=BASE),
                     child_frame_id="laser",
                     transform=t["geometry_msgs/msg/Transform"](translation=vec(), rotation=quat(0.0)),
                 )
@@ -221,7 +222,7 @@ def main() -> int:
     )
     args = ap.parse_args()
     size = int(args.size_gb * 1e9)
-    bag = args.dir / f"mapkeeper-bench-bag-{size}-{args.odom_hz}hz"
+    bag = args.dir / f"mapkeeper-bench-bag-{size}-{args.odom_hz}hz-{BASE}"
     info = bag / "bench.json"
     if bag.exists() and not info.exists():
         shutil.rmtree(bag)

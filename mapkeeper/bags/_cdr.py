@@ -90,11 +90,18 @@ def usable_pose(position: tuple[float, float, float], rotation: tuple[float, flo
     232-262. Positions must also be finite and within MAX_POSITION_M here, since the motion checks
     compute with them (tf2 itself lets an infinite translation through).
     """
-    if not all(map(math.isfinite, (*position, *rotation))):
-        return False
-    if abs(position[0]) > MAX_POSITION_M or abs(position[1]) > MAX_POSITION_M:
-        return False
-    return abs(sum(q * q for q in rotation) - 1.0) < QUATERNION_NORMALIZATION_TOLERANCE
+    return _usable(position[0], position[1], sum(position) + sum(rotation), sum(q * q for q in rotation))
+
+
+def _usable(x: float, y: float, total: float, norm2: float) -> bool:
+    # total: the sum of the seven values, NaN or inf exactly when one of them is (or it overflows,
+    # which only values far beyond MAX_POSITION_M or a unit quaternion do); norm2: |q|^2
+    return (
+        total - total == 0.0
+        and -MAX_POSITION_M <= x <= MAX_POSITION_M
+        and -MAX_POSITION_M <= y <= MAX_POSITION_M
+        and abs(norm2 - 1.0) < QUATERNION_NORMALIZATION_TOLERANCE
+    )
 
 
 def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -138,7 +145,8 @@ def read_odometry(raw: bytes) -> Pose2D | None:
     child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
     pos = _align(pos + 4 + clen, 8)
     x, y, z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
-    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw), usable_pose((x, y, z), (qx, qy, qz, qw)))
+    ok = _usable(x, y, x + y + z + qx + qy + qz + qw, qx * qx + qy * qy + qz * qz + qw * qw)
+    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw), ok)
 
 
 def read_tf(raw: bytes) -> list[TfEdge] | None:
@@ -160,6 +168,6 @@ def read_tf(raw: bytes) -> list[TfEdge] | None:
         pos = 4 + ((pos + 4 + clen + 7 - 4) & ~7)
         x, y, z, qx, qy, qz, qw = pose(raw, pos)
         pos += 56
-        ok = usable_pose((x, y, z), (qx, qy, qz, qw))
+        ok = _usable(x, y, x + y + z + qx + qy + qz + qw, qx * qx + qy * qy + qz * qz + qw * qw)
         edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw_of(qx, qy, qz, qw), ok))
     return edges

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -71,3 +72,24 @@ def test_big_endian_falls_back() -> None:
     assert _cdr.read_scan(b"\x00\x00\x00\x00" + bytes(64)) is None
     assert _cdr.read_odometry(b"\x00\x00\x00\x00" + bytes(64)) is None
     assert _cdr.read_tf(b"\x00\x00\x00\x00" + bytes(64)) is None
+
+
+@pytest.mark.parametrize(
+    ("position", "rotation", "usable"),
+    [
+        ((1.0, 2.0, 0.0), (0.0, 0.0, 0.0, 1.0), True),
+        ((1.0, 2.0, 0.0), (0.0, 0.0, 0.7071, 0.7071), True),  # |q|^2 = 0.99998, within tf2's 10e-3
+        ((math.nan, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), False),  # TF_NAN_INPUT
+        ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, math.nan), False),
+        ((math.inf, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), False),
+        ((0.0, 0.0, -math.inf), (0.0, 0.0, 0.0, 1.0), False),
+        ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), False),  # TF_DENORMALIZED_QUATERNION
+        ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.02), False),
+        ((2e7, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), False),  # beyond MAX_POSITION_M
+        ((0.0, -1e300, 0.0), (0.0, 0.0, 0.0, 1.0), False),
+    ],
+)
+def test_usable_pose_follows_tf2(
+    position: tuple[float, float, float], rotation: tuple[float, float, float, float], usable: bool
+) -> None:
+    assert _cdr.usable_pose(position, rotation) is usable
