@@ -18,6 +18,7 @@ import json
 import math
 import os
 import re
+import stat
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.mapfolder import HISTORY, MapFolder
+from mapkeeper.onrobot import ON_ROBOT, RESOLVED, resolved_spec
 
 if TYPE_CHECKING:
     import jinja2
@@ -38,6 +40,7 @@ __all__ = [
     "GENERATORS",
     "MANIFEST",
     "ON_ROBOT",
+    "RESOLVED",
     "ChangedFile",
     "Drift",
     "Generator",
@@ -52,14 +55,6 @@ __all__ = [
 
 TEMPLATES = Path(__file__).with_name("templates")
 MANIFEST = "MANIFEST.json"
-
-ON_ROBOT = {
-    "venv": "/opt/mapkeeper/venv",
-    "cli": "/opt/mapkeeper/venv/bin/mapkeeper",
-    "spec_dir": "/etc/mapkeeper",
-    "unit_dir": "/etc/systemd/system",
-}
-"""Where things live on the robot (shared with the playbooks; see CONTRACTS.md)."""
 
 _CACHE_FORMAT = 2
 _EXECUTABLE = 0o755
@@ -367,12 +362,16 @@ def manifest(files: Mapping[str, str]) -> str:
 
 
 def render(loaded: LoadedSpec) -> dict[str, str]:
-    """Every file of the robot, plus MANIFEST.json, sorted by path. Pure: no I/O besides reading templates."""
+    """Every file of the robot, plus spec.resolved.json and MANIFEST.json, sorted by path.
+
+    Pure: no I/O besides reading templates.
+    """
     ctx = context(loaded)
     env = environment()
     files: dict[str, str] = {}
     for name in GENERATORS:
         files.update(render_generator(name, ctx, env))
+    files[RESOLVED] = resolved_spec(loaded, ctx, files)  # what the playbooks read (mapkeeper/onrobot.py)
     files[MANIFEST] = manifest(files)
     return dict(sorted(files.items()))
 
@@ -455,10 +454,16 @@ def diff_tree(files: Mapping[str, str], folder: Path) -> Drift:
     for rel in sorted(files):
         target = folder / rel
         try:
-            current = target.read_bytes()
+            mode = target.stat().st_mode
         except FileNotFoundError:
             missing.append(rel)
             continue
+        if not stat.S_ISREG(mode):  # a folder, a FIFO (reading it would wait for ever), a device
+            kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
+            note = f"{folder}/{rel}: is {kind}; render writes a file here\n"
+            changed.append(ChangedFile(rel, note, rel in deployed))
+            continue
+        current = target.read_bytes()
         want = files[rel].encode("utf-8")
         if current == want:
             continue

@@ -40,6 +40,7 @@ class MapExport:
     offset_s: float
     index: int
     count: int
+    warnings: tuple[str, ...] = ()  # what save_map says about the written files
 
     def to_json(self) -> dict[str, Any]:
         """The export as a JSON-ready document."""
@@ -54,6 +55,7 @@ class MapExport:
             "offset_s": self.offset_s,
             "index": self.index,
             "count": self.count,
+            "warnings": list(self.warnings),
         }
 
 
@@ -104,12 +106,28 @@ def export_map(
         offset_s = round((pick.ns - bag.start_ns) / 1e9, 3)
     label = f"{topic} message {pick.index + 1} of {pick.count} (at {offset_s:.3f} s)"
     grid = _grid(msg, label, bag_path)
-    yaml_path, image_path = save_map(
-        grid, out, image_format=image_format, mode=mode, free_thresh=free_thresh, occupied_thresh=occupied_thresh
+    yaml_path, image_path, warnings = save_map(
+        grid,
+        out,
+        image_format=image_format,
+        mode=mode,
+        free_thresh=free_thresh,
+        occupied_thresh=occupied_thresh,
+        make_parents=True,  # the CLI's output-path rule (fsutil)
     )
     height, width = grid.data.shape
     return MapExport(
-        yaml_path, image_path, width, height, grid.resolution, grid.origin, pick.ns, offset_s, pick.index, pick.count
+        yaml_path,
+        image_path,
+        width,
+        height,
+        grid.resolution,
+        grid.origin,
+        pick.ns,
+        offset_s,
+        pick.index,
+        pick.count,
+        warnings,
     )
 
 

@@ -34,15 +34,10 @@ STOCK_TRANSFORM_PUBLISH_PERIOD = float(stock_slam()[1]["transform_publish_period
 
 
 def transform_publish_period(spec: RobotSpec | None) -> float:
-    """slam_toolbox's transform_publish_period for this robot (s): its override, else the stock 0.02.
-
-    The one place that knows where the value comes from, so it can later read the spec's
-    resolved parameter set instead.
-    """
+    """slam_toolbox's transform_publish_period for this robot (s): the spec's resolved slam parameter set
+    (its override, else the stock value), or the stock value without a spec."""
     if spec is not None:
-        override = spec.slam.overrides.get("transform_publish_period")
-        if override is not None and isinstance(override.value, (int, float)) and not isinstance(override.value, bool):
-            return float(override.value)
+        return float(spec.resolved_slam.value("transform_publish_period"))
     return STOCK_TRANSFORM_PUBLISH_PERIOD
 
 

@@ -1,4 +1,5 @@
-"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp).
+"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp,
+report).
 
 Every command takes ``--spec`` (default $MAPKEEPER_SPEC): the store is the spec's
 ``maps.directory``. Restore, commit-remap and import refuse while the navigation
@@ -12,7 +13,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 
 if TYPE_CHECKING:
     from mapkeeper.store import MapStore, Version
@@ -21,14 +22,23 @@ __all__ = ["register"]
 
 
 def _store(args: argparse.Namespace) -> MapStore:
+    """The spec's store (or --maps-dir's); StoreError (exit 2) naming the path when the folder is not there."""
     from mapkeeper.components.units import navigation_probe
+    from mapkeeper.errors import StoreError
     from mapkeeper.schema import load_spec
     from mapkeeper.store import MapStore
 
     path = spec_path(args)
     assert path is not None
     loaded = load_spec(path).with_maps_dir(args.maps_dir)
-    return MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
+    store = MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
+    try:
+        store.folder.require()
+    except StoreError as exc:  # else a mistyped path lists as an empty history and verifies "ok"
+        what = "path is a file, not a folder" if store.root.exists() else "folder does not exist"
+        source = "--maps-dir" if args.maps_dir is not None else f"maps.directory of {path}"
+        raise StoreError(f"no map store here: the {what} ({source})", path=exc.path) from None
+    return store
 
 
 def _mb(n: int) -> str:
@@ -58,7 +68,7 @@ def _list(args: argparse.Namespace) -> int:
             d["graph_bytes"] = v.graph_bytes(store.kept)
             d["problems"] = [p.format() for p in problems[v.stamp]]
             docs.append(d)
-        printer.emit_json(
+        emit_json(
             {
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
@@ -92,6 +102,7 @@ def _list(args: argparse.Namespace) -> int:
         f"map store {store.root} (* = kept)",
         ["stamp", "why", "graph", "image", "growth", "identity", "verified"],
         rows,
+        keep=["stamp"],  # `maps restore STAMP` needs it whole
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
@@ -107,7 +118,7 @@ def _verify(args: argparse.Namespace) -> int:
     problems = store.verify()
     versions = store.versions()
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "store": str(store.root),
                 "versions": len(versions),
@@ -156,7 +167,7 @@ def _restore(args: argparse.Namespace) -> int:
     store = _store(args)
     r = store.restore(args.stamp)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.version.stamp,
                 "restored_from": r.source.stamp,
@@ -167,8 +178,12 @@ def _restore(args: argparse.Namespace) -> int:
             }
         )
     else:
+        name_w = max([24, *(len(n) + 1 for n, _, _ in r.checksums)])
+        stamp_w = max(12, len(r.source.stamp))
+        printer.line(f"sha256 (first 12 hex digits) of the kept files now and in the manifest of {r.source.stamp}:")
+        printer.line(f"{'file':<{name_w}}{'kept now':<14}{r.source.stamp:<{stamp_w + 2}}check")
         for n, a, b in r.checksums:
-            printer.line(f"{n:<24} kept {a[:12]}  {r.source.stamp} {b[:12]}  {'equal' if a == b else 'DIFFERENT'}")
+            printer.line(f"{n:<{name_w}}{a[:12]:<14}{b[:12]:<{stamp_w + 2}}{'equal' if a == b else 'DIFFERENT'}")
         for n in r.removed:
             printer.line(f"removed stale {store.root / n} (not part of {r.source.stamp})")
         printer.line(
@@ -185,7 +200,7 @@ def _commit_remap(args: argparse.Namespace) -> int:
     store = _store(args)
     r = store.commit_remap(args.dir)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.version.stamp,
                 "identity": r.version.identity,
@@ -214,9 +229,7 @@ def _export(args: argparse.Namespace) -> int:
 
     r = export_store(_store(args), args.output)
     if args.json:
-        printer.emit_json(
-            {"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size}
-        )
+        emit_json({"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size})
     else:
         printer.line(
             f"{r.path}: {len(r.versions)} version(s) (kept {r.kept}), {len(r.extras)} other file(s), {_mb(r.size)}"
@@ -230,7 +243,7 @@ def _import(args: argparse.Namespace) -> int:
 
     r = import_bundle(_store(args), args.bundle, replace=args.replace)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.kept.stamp,
                 "identity": r.kept.identity,
@@ -269,8 +282,47 @@ def _stamp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import UsageError
+    from mapkeeper.fsutil import atomic_write_text, check_output_path, make_parent_folders
+    from mapkeeper.report.build import from_bundle, from_store
+    from mapkeeper.schema import load_spec
+    from mapkeeper.store import MapStore
+
+    if args.output is None and not args.json:
+        raise UsageError("maps report: give -o FILE.html (the page) and/or --json (the data)")
+    if args.from_bundle is not None and args.maps_dir is not None:
+        raise UsageError("maps report: --from-bundle reads a bundle, --maps-dir a folder: give one of them")
+    if args.output is not None:
+        check_output_path(args.output, make_parents=True)  # before the slow work
+    path = spec_path(args)
+    assert path is not None
+    loaded = load_spec(path)
+    robot, page = loaded.spec.robot.name, args.output is not None
+    if args.from_bundle is not None:
+        like = MapStore.from_spec(loaded, navigation_active=None)
+        made = from_bundle(args.from_bundle, like, robot=robot, page=page)
+    else:
+        made = from_store(_store(args), robot=robot, page=page)
+    if args.output is not None and made.html is not None:
+        make_parent_folders(args.output)
+        atomic_write_text(args.output, made.html)
+    r = made.report
+    if args.json:
+        emit_json(r.to_json())
+    else:
+        printer.line(
+            f"wrote {args.output} ({_mb(len(made.html or ''))}): {len(r.versions)} version(s), "
+            f"{len(r.quarantine)} refused save(s), store {'ok' if r.state.verify_ok else 'NOT ok'}"
+        )
+    for piece in r.stale:
+        printer.warn(f"{piece.name} was made for {piece.identity or 'no recorded map'}, not for the kept map")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp`."""
+    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp|report`."""
     group = sub.add_parser("maps", help="the map store: kept graph, history, restore, backup")
     verbs = group.add_subparsers(dest="verb", metavar="VERB")
 
@@ -310,3 +362,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p = verb("stamp", "mark a keepout mask / home pose as made for the kept map (or --check it)", _stamp, json_=False)
     p.add_argument("files", type=Path, nargs="+", help="keepout mask YAML, home pose JSON, ...")
     p.add_argument("--check", action="store_true", help="only check; exit 1 when a file was made for another map")
+    p = verb("report", "the map history as one self-contained HTML page (pictures, plot, quarantine)", _report)
+    p.add_argument("-o", "--output", type=Path, help="the page to write (FILE.html)")
+    p.add_argument(
+        "--from-bundle",
+        type=Path,
+        metavar="FILE.tar",
+        help="read a backup bundle (checked as `maps import` checks it) instead of the maps folder; nothing restored",
+    )

@@ -122,7 +122,7 @@ def test_closed_stdout_is_a_quiet_exit(make_bag: MakeBag, json_flag: bool) -> No
         finally:
             os.close(write_end)
         assert proc.stderr == ""
-        assert proc.returncode == 1  # Python's own exit code on EPIPE (and rich's)
+        assert proc.returncode == 141  # as a SIGPIPE-killed tool (the CLI's one rule, mapkeeper/cli.py)
     # and a reader that takes one line, then closes, as head -1 does
     proc2 = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=REPO)
     assert proc2.stdout is not None and proc2.stderr is not None
@@ -130,7 +130,7 @@ def test_closed_stdout_is_a_quiet_exit(make_bag: MakeBag, json_flag: bool) -> No
     proc2.stdout.close()
     with proc2.stderr:
         err = proc2.stderr.read()
-    assert proc2.wait(timeout=120) in (0, 1)
+    assert proc2.wait(timeout=120) in (0, 141)
     assert b"Traceback" not in err
 
 
