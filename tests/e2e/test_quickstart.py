@@ -106,9 +106,10 @@ def tree() -> Iterator[Tree]:
     work = Path(tempfile.mkdtemp(prefix="mapkeeper-quickstart-", dir=shm if shm.is_dir() else None))
     root, _ = robotlab.ensure_rootfs(work / "root")
     try:
-        ignore = shutil.ignore_patterns(
-            ".git", ".venv*", "__pycache__", ".mypy_cache", ".ruff_cache", ".pytest_cache", "out", "build", "*.egg-info"
-        )
+        ignore = shutil.ignore_patterns(  # what .gitignore names: a clean clone has none of it
+            ".git", ".venv*", "__pycache__", ".mypy_cache", ".ruff_cache", ".pytest_cache", "out", "build", "dist",
+            "*.egg-info", ".cache",
+        )  # fmt: skip
         shutil.copytree(REPO, root / SRC.lstrip("/"), ignore=ignore)
         t = Tree(root)
         purge = t.run(f"dpkg --purge {' '.join(VENV_PACKAGES)}")
