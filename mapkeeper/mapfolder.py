@@ -14,7 +14,8 @@ The rules, and where they come from:
   looks for it next to the live image (the seed, chapter "keepout": ``room_live_keepout.yaml``).
 * An identity sidecar is ``<file>.mapid`` (see :mod:`mapkeeper.store`).
 * The store's own folders: ``history/`` (versions), ``history/quarantine/`` and ``.mapkeeper/``
-  (``current``, ``objects/``, ``staging/``, ``lock``, ``replaced/``).
+  (``current``, ``checkout/``, ``objects/``, ``staging/``, ``lock``, ``supervisor.lock``,
+  ``replaced/``).
 """
 
 from __future__ import annotations
@@ -182,13 +183,23 @@ class MapFolder:
 
     @property
     def current(self) -> Path:
-        """THE pointer: ``.mapkeeper/current -> ../history/<stamp>``."""
+        """THE pointer: ``.mapkeeper/current -> checkout/<stamp>``, the kept copy of ``history/<stamp>``."""
         return self.meta / "current"
 
     @property
+    def checkout_dir(self) -> Path:
+        """``.mapkeeper/checkout/<stamp>/``: the kept version's files as copies of their own (never history's)."""
+        return self.meta / "checkout"
+
+    @property
     def lock_file(self) -> Path:
-        """The store lock (flock)."""
+        """The store lock (flock), held by one writer for one operation."""
         return self.meta / "lock"
+
+    @property
+    def supervisor_lock_file(self) -> Path:
+        """The supervisor's lock (flock), held for the supervisor process's whole life."""
+        return self.meta / "supervisor.lock"
 
     @property
     def replaced(self) -> Path:

@@ -40,6 +40,14 @@ def _store(args: argparse.Namespace) -> MapStore:
     return store
 
 
+def _warnings(store: MapStore) -> None:
+    """Print what the store noticed and repaired on the way (a lost pointer, a written-through kept file)."""
+    from mapkeeper import printer
+
+    for w in store.warnings:
+        printer.warn(w)
+
+
 def _mb(n: int) -> str:
     return f"{n / 1e6:.2f} MB"
 
@@ -59,6 +67,7 @@ def _list(args: argparse.Namespace) -> int:
     store = _store(args)
     versions = store.versions()
     problems = {v.stamp: store.verify_version(v) for v in versions}
+    kept_problems = store.kept_problems()
     if args.json:
         docs = []
         for v in versions:
@@ -72,6 +81,7 @@ def _list(args: argparse.Namespace) -> int:
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
                 "legacy_files": [str(p) for p in store.legacy_files()],
+                "kept_problems": [p.format() for p in kept_problems],
                 "versions": docs,
             }
         )
@@ -105,6 +115,8 @@ def _list(args: argparse.Namespace) -> int:
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
+    for problem in kept_problems:
+        printer.warn(f"the kept map is not whole: {problem.format()}")
     if not versions:
         printer.line("no versions yet: install the first map with `mapkeeper maps install-first NAME`")
     return 0
@@ -140,7 +152,9 @@ def _install_first(args: argparse.Namespace) -> int:
 
     store = _store(args)
     name = args.name or store.original
-    if not store.install_first(name):
+    installed = store.install_first(name)
+    _warnings(store)
+    if not installed:
         p = store.kept_paths[0]
         try:
             st = p.stat()
@@ -165,6 +179,7 @@ def _restore(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.restore(args.stamp)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -198,6 +213,7 @@ def _commit_remap(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.commit_remap(args.dir)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -240,7 +256,9 @@ def _import(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.store import import_bundle
 
-    r = import_bundle(_store(args), args.bundle, replace=args.replace)
+    store = _store(args)
+    r = import_bundle(store, args.bundle, replace=args.replace)
+    _warnings(store)
     if args.json:
         emit_json(
             {

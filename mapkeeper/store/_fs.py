@@ -27,6 +27,7 @@ __all__ = [
     "Digests",
     "HashCache",
     "StoreLock",
+    "clone_file",
     "free_bytes",
     "hash_and_fsync",
     "hash_file",
@@ -137,6 +138,44 @@ def replace_symlink(link: Path, target: str) -> None:
     tmp.symlink_to(target)
     tmp.replace(link)
     fsync_dir(link.parent)
+
+
+_FICLONE = 0x40049409
+"""ioctl FICLONE (linux/fs.h): share the source's blocks copy-on-write (btrfs, XFS with reflink, bcachefs)."""
+
+
+def clone_file(src: Path, dest: Path, *, mode: int = 0o444) -> None:
+    """Make ``dest`` a file of its own with ``src``'s content, fsynced: a reflink where the filesystem has
+    them (no blocks copied), else an in-kernel copy (``copy_file_range``, falling back to ``sendfile``).
+
+    ``dest`` must not exist. A write into ``dest`` later can never reach ``src``: they are two inodes.
+    """
+    fin = os.open(src, os.O_RDONLY)
+    try:
+        fout = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            try:
+                fcntl.ioctl(fout, _FICLONE, fin)
+            except OSError:
+                size = os.fstat(fin).st_size
+                done = 0
+                while done < size:
+                    try:
+                        n = os.copy_file_range(fin, fout, size - done, done, done)
+                    except OSError as exc:
+                        if exc.errno not in (errno.EXDEV, errno.ENOSYS, errno.EOPNOTSUPP, errno.EINVAL):
+                            raise
+                        os.lseek(fout, done, os.SEEK_SET)  # copy_file_range with offsets left it at 0
+                        n = os.sendfile(fout, fin, done, size - done)
+                    if n == 0:
+                        raise OSError(errno.EIO, f"{src} shrank while it was copied", str(src)) from None
+                    done += n
+            os.fchmod(fout, mode)
+            os.fsync(fout)
+        finally:
+            os.close(fout)
+    finally:
+        os.close(fin)
 
 
 def free_bytes(path: Path) -> int:

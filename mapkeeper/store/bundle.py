@@ -412,10 +412,8 @@ def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bund
     else commit it as a new version (nothing in the store is lost)."""
     top = max(store.versions(), key=lambda x: x.seq)
     if first and top.stamp == kept_stamp:
-        w.point_current(kept_stamp)
         kept = read_manifest(store.history_dir / kept_stamp, kept=True)
-        w.sync_links(kept)
-        w.rotate()
+        w.keep_existing(kept)
         return kept
     source = read_manifest(store.history_dir / kept_stamp)
     files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}

@@ -28,7 +28,7 @@ from mapkeeper.store.identity import IdentityMismatch
 from mapkeeper.store.images import stage_image
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.txn import GuardRefused, SaveTransaction
-from mapkeeper.store.version import MANIFEST, Problem, Version, read_manifest, verify_files
+from mapkeeper.store.version import Problem, Version, read_manifest, verify_files
 from mapkeeper.store.writer import StagedFiles, StoreWriter
 
 if TYPE_CHECKING:
@@ -203,20 +203,18 @@ class MapStore:
         return self._history.version(stamp)
 
     def kept_exists(self) -> bool:
-        """True when anything is at the kept paths (a kept graph, even one the store does not manage yet)."""
-        return any(os.path.lexists(p) for p in self.kept_paths) or os.path.lexists(self.current)
+        """True when the store keeps a version, or a graph it does not manage yet is at the kept paths."""
+        return self.kept_version() is not None or any(p.is_file() and not p.is_symlink() for p in self.kept_paths)
 
     def legacy_files(self) -> list[Path]:
         """Regular files at the kept/live paths that the store does not manage yet (adopted on the next write)."""
         return self._writer.legacy_files()
 
     def verify(self) -> list[Problem]:
-        """Check every version against its manifest and the kept paths against the kept version."""
+        """Check every version against its manifest, and that the kept map is whole (:meth:`kept_problems`)."""
         self.tidy_wait()
         cache = HashCache()
         problems: list[Problem] = []
-        if not self.history_dir.is_dir():
-            return problems
         for d in sorted(self._history.version_dirs()):
             if not d.is_dir():
                 continue
@@ -227,28 +225,77 @@ class MapStore:
                 problems.append(Problem(where, "unreadable", exc.message))
                 continue
             problems.extend(verify_files(v, where=where, cache=cache))
-        problems.extend(self._verify_kept())
+        problems.extend(self.kept_problems(cache))
         return problems
 
     def verify_version(self, v: Version) -> list[Problem]:
         """Check one version against its manifest."""
         return verify_files(v, where=f"{HISTORY}/{v.stamp}")
 
-    def _verify_kept(self) -> list[Problem]:
+    def kept_problems(self, cache: HashCache | None = None) -> list[Problem]:
+        """What keeps the kept map from being whole: the pointers, the kept and live names, the kept copy.
+
+        ``current`` must be the store's relative pointer into its own history (14.5); ``kept`` must point
+        at the copy of that same version; every kept/live name of the version must be the store's link and
+        resolve (no dangling link, 14.1), its content the manifest's (no write-through, 10.9); a name the
+        version does not have must not exist. Empty only when slam_toolbox and navigation would open
+        exactly the kept version's files.
+        """
+        cache = cache or HashCache()
+        f = self.folder
         problems: list[Problem] = []
-        stamp = self._history.current_stamp()
-        if stamp is None:
-            if os.path.lexists(self.current):
-                problems.append(Problem(f"{META}/current", "unreadable", "not a symlink to a version"))
+        pointer = self._history.current_pointer()
+        stamp, why = pointer.stamp, pointer.problem
+        versions = self._history.versions()
+        if why is not None:
+            problems.append(
+                Problem(
+                    f"{META}/current", "mismatched", f"{why}; the next writer keeps the newest version that verifies"
+                )
+            )
+        kept = next((v for v in versions if v.stamp == stamp), None) if stamp else None
+        if stamp is not None and kept is None:
+            problems.append(
+                Problem(f"{META}/current", "missing", f"names {HISTORY}/{stamp}, which is not a complete version")
+            )
+        if stamp is None and why is None and versions:
+            problems.append(
+                Problem(
+                    f"{META}/current",
+                    "missing",
+                    f"no kept version although history holds {len(versions)}; the next writer keeps the newest "
+                    "that verifies",
+                )
+            )
+        if kept is None:
+            for name in f.managed_names:
+                link = self.root / name
+                if link.is_symlink() and not link.exists():
+                    problems.append(
+                        Problem(name, "missing", f"dangling link to {link.readlink()}: no kept map behind it")
+                    )
             return problems
-        if not (self.history_dir / stamp / MANIFEST).is_file():
-            problems.append(Problem(f"{META}/current", "missing", f"points at {HISTORY}/{stamp}, which is gone"))
-            return problems
-        for name in self.graph_names:
+        if pointer.legacy:
+            problems.append(
+                Problem(
+                    f"{META}/current",
+                    "mismatched",
+                    f"points into {HISTORY}/{kept.stamp} itself (the layout before the kept copy): a write through "
+                    "a kept name would change history; the next save or restore gives the kept names their own copy",
+                )
+            )
+        else:
+            problems.extend(self._writer.checkout.problems(kept, cache))
+        for name in f.managed_names:
             link = self.root / name
-            want = self.folder.current_link(name)
-            if not link.is_symlink() or str(link.readlink()) != want:
-                problems.append(Problem(name, "mismatched", f"is not the store's link to {want}"))
+            want = f.current_link(name)
+            if name in kept.files:
+                if not link.is_symlink() or str(link.readlink()) != want:
+                    problems.append(Problem(name, "mismatched", f"is not the store's link to {want}"))
+                elif not link.exists():
+                    problems.append(Problem(name, "missing", f"dangling link to {want}"))
+            elif os.path.lexists(link):
+                problems.append(Problem(name, "mismatched", f"is not part of the kept version {kept.stamp}"))
         return problems
 
     # ------------------------------------------------------------- identity
@@ -344,9 +391,7 @@ class MapStore:
     # -------------------------------------------------------- installing
     def install_first(self, name: str) -> bool:
         """Install ``<root>/<name>.posegraph + .data`` (+ image) as the first kept version; False if one exists."""
-        if self.kept_exists():
-            return False
-        with self.writer("mapkeeper install-first"):
+        with self.writer("mapkeeper install-first"):  # recovers a kept map whose pointer was lost first
             if self.kept_exists():
                 return False
             src = {n: self.root / f for n, f in zip(self.graph_names, graph_files(name), strict=True)}

@@ -13,6 +13,7 @@ from pathlib import Path
 from mapkeeper.errors import StoreError
 from mapkeeper.mapfolder import QUARANTINE, MapFolder
 from mapkeeper.store._fs import utc_now
+from mapkeeper.store.checkout import Pointer, read_current
 from mapkeeper.store.version import MANIFEST, Version, read_manifest
 
 __all__ = ["History"]
@@ -26,12 +27,16 @@ class History:
         self._manifests: dict[str, tuple[tuple[int, int, int], Version]] = {}
 
     def current_stamp(self) -> str | None:
-        """The stamp ``.mapkeeper/current`` points at, or None (no kept version, or not a link)."""
-        try:
-            target = self.folder.current.readlink()
-        except (FileNotFoundError, OSError):
-            return None
-        return Path(target).name
+        """The kept stamp ``.mapkeeper/current`` names, or None (no link, or not the store's own pointer).
+
+        Only ``checkout/<stamp>`` (or the older ``../history/<stamp>``) resolving inside the store counts
+        (issue 14.5).
+        """
+        return self.current_pointer().stamp
+
+    def current_pointer(self) -> Pointer:
+        """What ``.mapkeeper/current`` says (:class:`~mapkeeper.store.checkout.Pointer`)."""
+        return read_current(self.folder)
 
     def version_dirs(self) -> list[Path]:
         """Every folder of ``history/`` that may be a version (not quarantine, not a temporary)."""

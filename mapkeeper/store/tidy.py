@@ -64,6 +64,11 @@ class Tidier:
                 doomed.append(_doom(d))
         self._tidy.append(self.pool.submit(self._free, doomed))
 
+    def free(self, doomed: list[Path]) -> None:
+        """Delete already renamed-away folders (``.del-*``) in the background."""
+        if doomed:
+            self._tidy.append(self.pool.submit(self._free, doomed))
+
     def discard(self, folder: Path) -> None:
         """Delete a used staging folder in the background (after the commit point, nothing needs it)."""
         gone = folder.with_name(f".done-{folder.name}")
@@ -96,9 +101,10 @@ class Tidier:
         f = self.folder
         for d in list(f.staging.iterdir()) if f.staging.is_dir() else []:
             shutil.rmtree(d, ignore_errors=True)
-        for d in f.history_dir.iterdir() if f.history_dir.is_dir() else []:
-            if d.name.startswith((".tmp-", ".del-")):
-                shutil.rmtree(d, ignore_errors=True)
+        for top in (f.history_dir, f.checkout_dir):
+            for d in top.iterdir() if top.is_dir() else []:
+                if d.name.startswith((".tmp-", ".del-")):
+                    shutil.rmtree(d, ignore_errors=True)
         for top in (f.meta, f.root):
             for p in top.glob(".*.tmp"):
                 if p.is_symlink():

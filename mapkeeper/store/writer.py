@@ -16,12 +16,13 @@ from pathlib import Path
 
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
-from mapkeeper.mapfolder import HISTORY, MapFolder
+from mapkeeper.mapfolder import HISTORY, META, MapFolder
 from mapkeeper.store._fs import Digests, hash_and_fsync, hash_file, os_error_message, replace_symlink, utc_now
+from mapkeeper.store.checkout import Checkout
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import graph_identity
 from mapkeeper.store.tidy import Tidier
-from mapkeeper.store.version import FileEntry, Version
+from mapkeeper.store.version import FileEntry, Version, read_manifest, verify_files
 
 __all__ = ["StagedFiles", "StoreWriter"]
 
@@ -40,6 +41,7 @@ class StoreWriter:
         self.tidier = tidier
         self.spec_hash = spec_hash
         self.warnings = warnings
+        self.checkout = Checkout(folder)
 
     # ----------------------------------------------------------------------------- the commit point
     def commit_version(
@@ -91,12 +93,18 @@ class StoreWriter:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
-        fsync_dir(self.folder.history_dir)
-        self.point_current(stamp)  # the commit point
+        try:
+            fsync_dir(self.folder.history_dir)
+            self.checkout.make(version)  # the kept copy is whole and flushed before it can become kept
+        except BaseException:
+            shutil.rmtree(version.path, ignore_errors=True)  # before the commit point: as if never made
+            raise
+        self.checkout.point(stamp)  # the commit point
         # From here on the version is kept; tidying that fails (a full disk) is redone by the next writer.
         removed: list[str] = []
         try:
             removed = self.sync_links(version)
+            self.tidier.free(self.checkout.others(stamp))
             self.tidier.rotate()
         except OSError as exc:
             self.warnings.append(
@@ -135,9 +143,13 @@ class StoreWriter:
         # name only costs one missed dedupe.
         return entries
 
-    def point_current(self, stamp: str) -> None:
-        """Swap ``.mapkeeper/current`` to ``history/<stamp>`` with one rename(2)."""
-        replace_symlink(self.folder.current, f"../{HISTORY}/{stamp}")
+    def keep_existing(self, version: Version) -> None:
+        """Make a version already in history the kept one: its kept copy first, then the commit point."""
+        self.checkout.make(version)
+        self.checkout.point(version.stamp)  # the commit point
+        self.sync_links(version)
+        self.tidier.free(self.checkout.others(version.stamp))
+        self.tidier.rotate()
 
     def rotate(self) -> None:
         """Rotate history and quarantine (see :mod:`.tidy`)."""
@@ -145,7 +157,7 @@ class StoreWriter:
 
     # ---------------------------------------------------------------------------------- kept links
     def sync_links(self, version: Version) -> list[str]:
-        """Make the kept/live names links into ``current`` for the files ``version`` has; drop the others."""
+        """Make the kept/live names links into the kept copy for the files ``version`` has; drop the others."""
         removed: list[str] = []
         changed = False
         for name in self.folder.managed_names:
@@ -154,7 +166,7 @@ class StoreWriter:
                 want = self.folder.current_link(name)
                 if link.is_symlink() and str(link.readlink()) == want:
                     continue
-                if link.is_file() and not link.is_symlink() and not link.samefile(version.path / name):
+                if link.is_file() and not link.is_symlink() and hash_file(link)[0] != version.files[name].sha256:
                     self.keep_aside(link, version.stamp)
                 replace_symlink(link, want)
             elif link.is_symlink() or link.exists():
@@ -216,10 +228,18 @@ class StoreWriter:
         return [p for p in paths if p.is_file() and not p.is_symlink()]
 
     def recover(self) -> None:
-        """Under the lock: clean what an interrupted writer left, adopt legacy files, re-sync links."""
+        """Under the lock: clean what an interrupted writer left, find the kept version, make its names whole.
+
+        A lost or foreign ``current`` (deleted, dropped by a copy, pointing elsewhere) is never a reason to
+        quarantine anything: the newest version of the store's own history that verifies is kept again
+        (issue 14.1). Versions newer than a valid ``current`` are saves interrupted before their commit
+        point and go to quarantine, as before.
+        """
         self.tidier.clean_leftovers()
         kept = self.history.kept_version()
-        if kept is not None:
+        if kept is None:
+            kept = self._repoint()
+        else:
             for v in self.history.versions():
                 if v.seq > kept.seq:  # made complete, but the kill came before it became the kept version
                     self.quarantine(
@@ -228,14 +248,66 @@ class StoreWriter:
                         "the save was interrupted before this version "
                         "became the kept one; the kept version stayed as it was",
                     )
+        if kept is not None:
+            self.ensure_kept_copy(kept)
             self.sync_links(kept)
-        elif not os.path.lexists(self.folder.current):
-            vs = self.history.versions()
-            if len(vs) == 1 and vs[0].previous is None:
-                self.quarantine(vs[0].path, "interrupted", "the first install was interrupted")
-            if self.legacy_files():
-                self._adopt_legacy()
+        elif self.legacy_files():
+            self._adopt_legacy()
         self.tidier.gc_objects()
+
+    def _repoint(self) -> Version | None:
+        """``current`` is missing or not the store's: keep the newest version that verifies (None: none does)."""
+        f = self.folder
+        why = self.history.current_pointer().problem
+        if os.path.lexists(f.current) and not f.current.is_symlink():  # a copy that followed the links
+            aside = f.replaced / f"current_{utc_now().strftime('%Y%m%d_%H%M%S')}_{secrets.token_hex(2)}"
+            aside.parent.mkdir(parents=True, exist_ok=True)
+            f.current.rename(aside)
+            self.warnings.append(f"{META}/current was not a symlink; moved it to {aside}")
+        versions = self.history.versions()
+        if not versions:
+            return None
+        target = str(f.current.readlink()) if f.current.is_symlink() else ""
+        wanted = target.rsplit("/", 1)[-1]
+        for v in sorted(versions, key=lambda v: (v.stamp != wanted, -v.seq)):
+            if not verify_files(v, where=f"{HISTORY}/{v.stamp}"):
+                lost = f"pointed at {target!r}" if target else "was missing"
+                self.warnings.append(
+                    f"{META}/current {lost}: the kept map is {HISTORY}/{v.stamp} again (the "
+                    f"{'version it named' if v.stamp == wanted else 'newest version that verifies'}); nothing "
+                    "was quarantined"
+                )
+                return read_manifest(v.path, kept=True)
+        self.warnings.append(
+            f"{META}/current {why or 'is missing'}, and no version of {HISTORY}/ verifies: nothing is kept; "
+            "restore a backup (`mapkeeper maps import`)"
+        )
+        return None
+
+    def ensure_kept_copy(self, kept: Version) -> None:
+        """Make the kept names resolve into a whole, unwritten copy of ``kept`` (repairing a write-through).
+
+        Files changed through a kept or live name are moved to ``.mapkeeper/replaced/<stamp>_written/``
+        first, so what an operator wrote there is not lost; the copy is then made again from history.
+        """
+        co = self.checkout
+        pointer = self.history.current_pointer()
+        intact = pointer.stamp == kept.stamp and not pointer.legacy and (co.dir / kept.stamp).is_dir()
+        changed = co.changed(kept) if intact else []
+        if intact and not changed:
+            return
+        if changed:
+            aside = self.folder.replaced / f"{utc_now().strftime('%Y%m%d_%H%M%S')}_written"
+            kept_aside = co.set_aside(kept, changed, aside)
+            self.warnings.append(
+                f"{', '.join(changed)} of the kept map had been written through its name; history/{kept.stamp} "
+                f"is intact and the kept copy was made again from it"
+                + (f" (the written files are in {aside})" if kept_aside else "")
+            )
+        co.make(kept)
+        co.point(kept.stamp)
+        self.sync_links(kept)
+        self.tidier.free(co.others(kept.stamp))
 
     def _adopt_legacy(self) -> None:
         f = self.folder

@@ -26,7 +26,7 @@ def small_fs(tmp_path: Path) -> Iterator[Path]:
     mount = need_tool("mount")
     mnt = tmp_path / "mnt"
     mnt.mkdir()
-    subprocess.run([mount, "-t", "tmpfs", "-o", "size=6m,nr_inodes=4000", "tmpfs", str(mnt)], check=True)
+    subprocess.run([mount, "-t", "tmpfs", "-o", "size=9m,nr_inodes=4000", "tmpfs", str(mnt)], check=True)
     try:
         yield mnt
     finally:

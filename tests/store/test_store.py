@@ -87,6 +87,9 @@ def test_save_makes_links_manifest_and_keeps_identity(store: MapStore) -> None:
     for name in ("room.posegraph", "room.data", "room_live.yaml", "room_live.pgm"):
         link = store.root / name
         assert link.is_symlink() and str(link.readlink()) == f".mapkeeper/current/{name}"
+        # the kept copy is an inode of its own: writing through the name cannot reach history (10.9)
+        assert not link.samefile(v.path / name) and link.read_bytes() == (v.path / name).read_bytes()
+    assert str(store.current.readlink()) == f"checkout/{v.stamp}"
     assert (store.root / "room.posegraph").read_bytes() == graph_bytes(42_000, 7)
     doc = json.loads((v.path / "manifest.json").read_text())
     assert doc["files"]["room.posegraph"] == {"sha256": sha256(store.root / "room.posegraph"), "size": 42_000}
