@@ -6,8 +6,11 @@
    serialize_map/save_map would do it, load check, hashing, fsync, objects, manifest,
    pointer swap, history rotation with 10 versions) against ``cp`` of the same files
    plus ``sync``. Target: at most 1.5x.
-2. Disk used by 10 saves of an unchanged graph against one copy of the files.
-   Target: at most 1.2x.
+2. Disk used by 10 saves of an unchanged graph against one copy of the files. The kept names
+   resolve into a kept copy of their own (issue 10.9: a write through them must never reach
+   history), which costs one more copy of the kept version on a filesystem without reflinks
+   (ext4) and next to nothing with them (btrfs, XFS). Target: history and objects at most 1.2x
+   one copy, plus that one kept copy; the plain ratio against one copy is printed too.
 
 Prints the medians and ratios; exits 1 when a target is missed.
 """
@@ -120,19 +123,24 @@ def main() -> int:
         for _ in range(10):
             _save(same, src, change=False)
         used = _disk_bytes(same.root)
+        kept_copy = _disk_bytes(same.folder.checkout_dir)
         problems = same.verify()
 
-    r_time, r_disk = save_s / cp_s, used / one_copy
+    r_time, r_disk, r_history = save_s / cp_s, used / one_copy, (used - kept_copy) / one_copy
     mb = sum(p for p in (GRAPH, DATA)) / 1e6
     print(f"bench_store: {mb:.1f} MB graph pair + {W}x{H} image, {args.runs} runs, median")
     print(f"  full save (stage, verify, hash, fsync, commit, rotate): {save_s * 1000:8.1f} ms")
     print(f"  baseline cp + sync of the same files:                   {cp_s * 1000:8.1f} ms")
     print(f"  ratio save / (cp + sync): {r_time:.2f}x (target <= 1.5x)")
-    print(f"  10 unchanged saves use {used / 1e6:.2f} MB on disk, one copy {one_copy / 1e6:.2f} MB")
-    print(f"  ratio disk(10 saves) / disk(one copy): {r_disk:.3f}x (target <= 1.2x)")
+    print(
+        f"  10 unchanged saves use {used / 1e6:.2f} MB on disk ({kept_copy / 1e6:.2f} MB of it the kept copy), "
+        f"one copy {one_copy / 1e6:.2f} MB"
+    )
+    print(f"  ratio disk(10 saves) / disk(one copy): {r_disk:.3f}x (the kept copy included)")
+    print(f"  ratio disk(10 saves, without the kept copy) / disk(one copy): {r_history:.3f}x (target <= 1.2x)")
     if problems:
         print("  store failed verification: " + "; ".join(p.format() for p in problems))
-    ok = r_time <= 1.5 and r_disk <= 1.2 and not problems
+    ok = r_time <= 1.5 and r_history <= 1.2 and kept_copy <= one_copy * 1.01 and not problems
     print("  OK" if ok else "  TARGET MISSED")
     return 0 if ok else 1
 

@@ -108,16 +108,35 @@ class Checkout:
 
     def make(self, version: Version) -> Path:
         """Copy ``version``'s files (from history) into ``checkout/<stamp>``, each flushed; return the folder."""
+        return self.install(self.prepare({n: version.path / n for n in version.files}), version)
+
+    def prepare(self, files: dict[str, Path]) -> Path:
+        """Copy ``files`` (name -> body) into a fresh ``checkout/.tmp-*`` folder, flushed; return it.
+
+        A save runs this on a worker thread while it hashes the staged files, so the copy's write and
+        flush overlap the hashing and the staged files' own flush.
+        """
         self.dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.dir / f".tmp-{version.stamp}-{secrets.token_hex(3)}"
+        tmp = self.dir / f".tmp-{secrets.token_hex(4)}"
         tmp.mkdir()
         try:
             state: dict[str, Stat] = {}
-            for name in sorted(version.files):
-                clone_file(version.path / name, tmp / name)
+            for name, src in sorted(files.items()):
+                clone_file(src, tmp / name)
                 state[name] = _stat(tmp / name)
             atomic_write_text(tmp / STATE, json.dumps(state, sort_keys=True) + "\n", mode=0o444)
             fsync_dir(tmp)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return tmp
+
+    def install(self, tmp: Path, version: Version) -> Path:
+        """Rename a prepared copy to ``checkout/<stamp>`` of ``version`` (not yet pointed at)."""
+        try:
+            names = {p.name for p in tmp.iterdir()} - {STATE}
+            if names != set(version.files):
+                raise StoreError(f"the kept copy holds {sorted(names)}, the version {sorted(version.files)}", path=tmp)
             dest = self.dir / version.stamp
             if os.path.lexists(dest):  # a copy left by an interrupted commit of this stamp
                 self._doom(dest)

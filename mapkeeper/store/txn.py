@@ -8,9 +8,11 @@ point (:class:`~mapkeeper.store.writer.StoreWriter`). Every save goes this way, 
 
 from __future__ import annotations
 
+import contextlib
 import secrets
 import shutil
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, NoReturn
@@ -69,6 +71,7 @@ class SaveTransaction:
         self._on_close = on_close
         self._open = True
         self._verified: tuple[dict[str, Path], Digests | None] | None = None
+        self._kept_copy: Future[Path] | None = None
 
     def __enter__(self) -> SaveTransaction:
         return self
@@ -90,6 +93,7 @@ class SaveTransaction:
         try:
             if self._verified is not None and self._verified[1] is not None:
                 self._verified[1].wait()
+            self._drop_kept_copy()
             shutil.rmtree(self.folder, ignore_errors=True)
         finally:
             self._close()
@@ -142,7 +146,16 @@ class SaveTransaction:
             self._close()  # a bug or an interrupt: the next writer cleans the staging folder up
             raise
         self._verified = (files, prehashed)
+        self._kept_copy = self.writer.tidier.pool.submit(self.writer.checkout.prepare, files)
         return files
+
+    def _drop_kept_copy(self) -> None:
+        """Wait for the kept copy being made for this save and delete it (the save was not kept)."""
+        future, self._kept_copy = self._kept_copy, None
+        if future is None:
+            return
+        with contextlib.suppress(Exception):  # a failed copy removed itself; the save's own error is what counts
+            shutil.rmtree(future.result(), ignore_errors=True)
 
     def _files(self, save: StagedSave) -> dict[str, Path]:
         """The version's files: the pair, and the image YAML, its image and every other live format."""
@@ -173,6 +186,7 @@ class SaveTransaction:
         try:
             if prehashed:
                 prehashed.wait()
+            self._drop_kept_copy()
             shutil.rmtree(self.folder, ignore_errors=True)
         finally:
             self._close()
@@ -220,7 +234,9 @@ class SaveTransaction:
                 turned_rad=turned_rad,
                 note=self._note,
                 prehashed=prehashed,
+                kept_copy=self._kept_copy,
             )
+            self._kept_copy = None  # installed (or removed again by commit_version on its failure)
         except OSError as exc:
             self._fail(exc, prehashed)
         except BaseException:

@@ -12,6 +12,7 @@ import contextlib
 import os
 import secrets
 import shutil
+from concurrent.futures import Future
 from pathlib import Path
 
 from mapkeeper.errors import StoreError
@@ -56,11 +57,13 @@ class StoreWriter:
         restored_from: str | None = None,
         note: str = "",
         prehashed: Digests | None = None,
+        kept_copy: Future[Path] | None = None,
     ) -> tuple[Version, list[str]]:
         """Store ``files`` as a new immutable version and make it the kept one (the one commit point).
 
         The version's identity: ``identity``; else with ``origin`` (a first map, a remap) a new one,
         ``<origin>@<sha256[:12] of the graph>``; else the kept version's (a save continues its map).
+        ``kept_copy``: the kept copy of ``files`` being made on a worker (:meth:`Checkout.prepare`).
         """
         previous = self.history.kept_version()
         stamp = self.history.new_stamp()
@@ -95,7 +98,11 @@ class StoreWriter:
             raise
         try:
             fsync_dir(self.folder.history_dir)
-            self.checkout.make(version)  # the kept copy is whole and flushed before it can become kept
+            # the kept copy is whole and flushed before it can become kept
+            if kept_copy is not None:
+                self.checkout.install(kept_copy.result(), version)
+            else:
+                self.checkout.make(version)
         except BaseException:
             shutil.rmtree(version.path, ignore_errors=True)  # before the commit point: as if never made
             raise
