@@ -89,25 +89,9 @@ def _mask_on_map(mask: OccupancyMap, m: OccupancyMap) -> tuple[np.ndarray, np.nd
     return np.ascontiguousarray(lethal), np.ascontiguousarray(loose)
 
 
-def render_map(
-    m: OccupancyMap,
-    *,
-    mask: OccupancyMap | None = None,
-    poses: Sequence[tuple[float, float, float]] = (),
-    max_size: int = 1600,
-) -> Rendering:
-    """Draw ``m``; the first pose is drawn as home (green), the others as robot poses (blue)."""
-    from PIL import Image, ImageDraw
-
-    longest = max(m.width, m.height)
-    if longest <= max_size:
-        up = max(1, min(MAX_UPSCALE, max_size // longest))
-        down = 1
-    else:
-        up = 1
-        down = math.ceil(longest / max_size)
+def _cells_rgb(m: OccupancyMap, mask: OccupancyMap | None, down: int) -> np.ndarray:
+    """One float RGB pixel per cell (per ``down`` x ``down`` block when reduced), mask tints applied."""
     cls = _classes(m)
-    d = m.image_order()
     keep = loose = np.zeros((0, 0), dtype=bool)
     if down > 1:
         occ = _reduce(cls == 1, down)
@@ -122,7 +106,7 @@ def render_map(
         lut = np.full(256, COLORS["unknown"][0], dtype=np.uint8)
         levels = np.arange(0, 101)
         lut[levels] = np.rint(254.0 * (1.0 - levels / 100.0)).astype(np.uint8)  # partial cells: grey ramp
-        grey = lut[d.astype(np.uint8)]  # -1 wraps to 255 -> unknown grey
+        grey = lut[m.image_order().astype(np.uint8)]  # -1 wraps to 255 -> unknown grey
         if mask is not None:
             keep, loose = _mask_on_map(mask, m)
     rgb = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
@@ -130,6 +114,31 @@ def render_map(
         for cells, name, alpha in ((keep, "keepout", KEEPOUT_ALPHA), (loose, "unconstrained", LOOSE_ALPHA)):
             tint = np.array(COLORS[name], dtype=np.float32)
             rgb[cells] = rgb[cells] * (1.0 - alpha) + tint * alpha
+    return rgb
+
+
+def render_map(
+    m: OccupancyMap,
+    *,
+    mask: OccupancyMap | None = None,
+    poses: Sequence[tuple[float, float, float]] = (),
+    max_size: int = 1600,
+    first_is_home: bool = True,
+) -> Rendering:
+    """Draw ``m``; the first pose is drawn as home (green), the others as robot poses (blue).
+
+    ``first_is_home=False`` draws every pose as a robot pose (a map with a last pose but no home).
+    """
+    from PIL import Image, ImageDraw
+
+    longest = max(m.width, m.height)
+    if longest <= max_size:
+        up = max(1, min(MAX_UPSCALE, max_size // longest))
+        down = 1
+    else:
+        up = 1
+        down = math.ceil(longest / max_size)
+    rgb = _cells_rgb(m, mask, down)
     img8 = np.rint(rgb).astype(np.uint8)
     if up > 1:
         img8 = np.repeat(np.repeat(img8, up, axis=0), up, axis=1)
@@ -150,7 +159,7 @@ def render_map(
     # poses: a dot and an arrow along yaw, 0.4 m long (at least 14 px)
     arrow = max(14.0, 0.4 / m.resolution * ppc)
     for i, (x, y, yaw) in enumerate(poses):
-        color = COLORS["home"] if i == 0 else COLORS["pose"]
+        color = COLORS["home"] if i == 0 and first_is_home else COLORS["pose"]
         px, py = r.to_pixel(x, y)
         tip = (px + arrow * math.cos(yaw), py - arrow * math.sin(yaw))
         rad = max(3.0, arrow / 5)

@@ -44,7 +44,15 @@ from mapkeeper.store.version import (
 )
 from mapkeeper.store.writer import StagedFiles, StoreWriter
 
-__all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]
+__all__ = [
+    "BUNDLE_FORMAT",
+    "BundleIndex",
+    "ExportResult",
+    "ImportResult",
+    "export_store",
+    "import_bundle",
+    "unpack_for_reading",
+]
 
 BUNDLE_FORMAT = "mapkeeper-store-bundle/1"
 BUNDLE_INDEX = "mapkeeper-bundle.json"
@@ -247,13 +255,15 @@ class _Bundle:
     extras: dict[str, FileEntry]
 
 
-def _read_index(bundle: Path, work: Path, store: MapStore) -> tuple[str, dict[str, FileEntry]]:
+def _read_index(bundle: Path, work: Path, store: MapStore | None) -> tuple[str, dict[str, FileEntry]]:
     """The kept stamp and the extras' entries of the bundle index; StoreError when it is unusable.
 
     Every name is checked with the manifests' own rule (:func:`check_name`), and an extra must not take
-    a name the store manages or uses itself: extras are written to the top of the maps folder.
+    a name the store manages or uses itself: extras are written to the top of the maps folder. Without
+    a store (reading a bundle, :func:`unpack_for_reading`) only the store's own folders are reserved:
+    the robot's graph and live names come from its spec, which a bundle alone does not carry.
     """
-    reserved = {*store.folder.managed_names, HISTORY, META}
+    reserved = {*(store.folder.managed_names if store is not None else ()), HISTORY, META}
     try:
         index = json.loads((work / BUNDLE_INDEX).read_text(encoding="utf-8"))
         if not isinstance(index, dict):
@@ -274,7 +284,7 @@ def _read_index(bundle: Path, work: Path, store: MapStore) -> tuple[str, dict[st
     return kept_stamp, extras
 
 
-def _checked(bundle: Path, work: Path, store: MapStore) -> _Bundle:
+def _checked(bundle: Path, work: Path, store: MapStore | None) -> _Bundle:
     """Phase 1: check everything in the unpacked bundle, touch nothing; StoreError listing the problems.
 
     Each version folder's manifest must carry the folder's stamp and plain file names of its own folder
@@ -421,3 +431,55 @@ def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bund
         files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
     )
     return kept
+
+
+@dataclass(frozen=True)
+class BundleIndex:
+    """What a bundle's index says about where and when it was made."""
+
+    path: Path
+    created: str | None
+    source: str | None
+    kept: str
+    identity: str | None
+    spec_hash: str
+    extras: list[str]
+
+
+def unpack_for_reading(bundle: Path, dest: Path) -> BundleIndex:
+    """Unpack ``bundle`` into the empty folder ``dest`` and check it exactly as :func:`import_bundle` does.
+
+    A bundle import would refuse is refused here too (StoreError listing the problems). Then ``dest`` is
+    laid out as a maps folder that a :class:`MapStore` reads without changing anything: the versions in
+    ``history/``, the extras (keepout mask, poses, ``.mapid`` sidecars) at the top and
+    ``.mapkeeper/current`` naming the bundle's kept version. Nothing outside ``dest`` is written.
+    """
+    bundle = Path(bundle)
+    if not bundle.is_file():
+        raise StoreError("no such bundle", path=bundle)
+    try:
+        _unpack(bundle, dest)
+        b = _checked(bundle, dest, None)
+        index = json.loads((dest / BUNDLE_INDEX).read_text(encoding="utf-8"))
+        for name in b.extras:
+            if PurePosixPath(name).name != name or name in ("", ".", ".."):
+                raise StoreError(f"bundle index names an extra file {name!r} that is not a plain name", path=bundle)
+            (dest / EXTRAS / name).rename(dest / name)
+        (dest / META).mkdir(exist_ok=True)
+        (dest / META / "current").symlink_to(f"../{HISTORY}/{b.kept_stamp}")
+    except OSError as exc:
+        raise StoreError(f"cannot read the bundle: {os_error_message(exc)}", path=bundle) from exc
+
+    def text(key: str) -> str | None:
+        value = index.get(key)
+        return None if value is None else str(value)
+
+    return BundleIndex(
+        path=bundle,
+        created=text("created"),
+        source=text("source"),
+        kept=b.kept_stamp,
+        identity=text("identity"),
+        spec_hash=text("spec_hash") or "",
+        extras=sorted(b.extras),
+    )
