@@ -10,6 +10,7 @@ names another program to ask) or while another writer holds the store lock.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,6 +40,24 @@ def _store(args: argparse.Namespace) -> MapStore:
         source = "--maps-dir" if args.maps_dir is not None else f"maps.directory of {path}"
         raise StoreError(f"no map store here: the {what} ({source})", path=exc.path) from None
     return store
+
+
+def _os_errors_as_store_errors(verb: str, handler: Callable[[argparse.Namespace], int]) -> Any:
+    """``handler``, with an OSError the store did not word itself (an unreadable folder, a mask file that
+    cannot be written) turned into one line, exit 2 (issue 14.7). A closed stdout stays the CLI's."""
+
+    def run(args: argparse.Namespace) -> int:
+        from mapkeeper.errors import StoreError
+        from mapkeeper.store._fs import os_error_message
+
+        try:
+            return handler(args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise StoreError(f"maps {verb} failed: {os_error_message(exc)}") from exc
+
+    return run
 
 
 def _warnings(store: MapStore) -> None:
@@ -350,7 +369,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         p.add_argument("--maps-dir", type=Path, help="the store's folder (default: maps.directory of the spec)")
         if json_:
             add_json(p)
-        p.set_defaults(handler=handler)
+        p.set_defaults(handler=_os_errors_as_store_errors(name, handler))
         return p
 
     verb("list", "the history as a table: stamp, why, sizes, growth, identity, verified", _list)

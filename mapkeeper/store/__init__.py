@@ -65,6 +65,7 @@ home pose carries the identity it was made for in a ``<file>.mapid`` sidecar;
 
 from __future__ import annotations
 
+from mapkeeper.store._fs import StoreDiskFull, StoreNotWritable
 from mapkeeper.store.bundle import (
     BundleIndex,
     ExportResult,
@@ -97,6 +98,8 @@ __all__ = [
     "RemapResult",
     "RestoreResult",
     "SaveTransaction",
+    "StoreDiskFull",
+    "StoreNotWritable",
     "Version",
     "export_store",
     "import_bundle",

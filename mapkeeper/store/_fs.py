@@ -26,13 +26,16 @@ from mapkeeper.fsutil import fsync_dir
 __all__ = [
     "Digests",
     "HashCache",
+    "StoreDiskFull",
     "StoreLock",
+    "StoreNotWritable",
     "clone_file",
     "free_bytes",
     "hash_and_fsync",
     "hash_file",
     "os_error_message",
     "replace_symlink",
+    "store_os_error",
     "utc_now",
 ]
 
@@ -192,6 +195,43 @@ def os_error_message(exc: OSError) -> str:
     return f"{text} ({exc.filename})" if exc.filename else text
 
 
+class StoreNotWritable(StoreError):
+    """The maps folder cannot be written (read-only filesystem, no permission): nothing was changed."""
+
+
+class StoreDiskFull(StoreNotWritable):
+    """The maps filesystem is full (ENOSPC / EDQUOT): the kept map is untouched; try again once there is room.
+
+    The supervisor catches this one to keep running and retry its save later.
+    """
+
+
+_NOT_WRITABLE = (errno.EROFS, errno.EACCES, errno.EPERM)
+
+
+def store_os_error(exc: OSError, root: Path, prefix: str) -> StoreError:
+    """The StoreError for an OSError met by a writer of the store at ``root``: ``<root>: <prefix>: <cause>``.
+
+    One line naming the folder and the cause; :class:`StoreDiskFull` for a full disk,
+    :class:`StoreNotWritable` for a read-only or not-writable folder, else a plain StoreError.
+    """
+    cause = os_error_message(exc)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return StoreDiskFull(f"{prefix}: {cause}", path=root)
+    if exc.errno in _NOT_WRITABLE:
+        return StoreNotWritable(f"{prefix}: {cause} (running as {_user()})", path=root)
+    return StoreError(f"{prefix}: {cause}", path=root)
+
+
+def _user() -> str:
+    import pwd
+
+    try:
+        return pwd.getpwuid(os.geteuid()).pw_name
+    except KeyError:
+        return f"uid {os.geteuid()}"
+
+
 @dataclass(frozen=True)
 class Holder:
     """Who holds the store lock (written into the lock file by the holder)."""
@@ -253,8 +293,12 @@ class StoreLock:
         if self._depth:
             self._depth += 1
             return
-        self.path.parent.mkdir(exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        root = self.path.parent.parent
+        try:
+            self.path.parent.mkdir(exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise store_os_error(exc, root, "cannot take the store lock, nothing was changed") from None
         deadline = time.monotonic() + wait_s
         while True:
             try:
@@ -273,8 +317,11 @@ class StoreLock:
                     ) from None
                 time.sleep(0.02)
         record = {"owner": owner, "pid": os.getpid(), "since": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ")}
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        except OSError:  # a full disk: the lock itself holds; only the holder's name is not recorded
+            pass
         self._fd = fd
         self._depth = 1
 

@@ -31,7 +31,7 @@ from pathlib import Path, PurePosixPath
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import check_output_path, fsync_dir, make_parent_folders, replace_atomically
 from mapkeeper.mapfolder import HISTORY, META
-from mapkeeper.store._fs import free_bytes, hash_file, os_error_message, utc_now
+from mapkeeper.store._fs import free_bytes, hash_file, os_error_message, store_os_error, utc_now
 from mapkeeper.store.core import MapStore
 from mapkeeper.store.version import (
     MANIFEST,
@@ -240,7 +240,7 @@ def import_bundle(
         try:
             return _import(store, w, bundle, work, replace)
         except OSError as exc:
-            raise StoreError(f"import failed: {os_error_message(exc)}", path=bundle) from exc
+            raise store_os_error(exc, store.root, f"import of {bundle} failed, the kept map is untouched") from exc
         finally:
             shutil.rmtree(work, ignore_errors=True)
 

@@ -22,7 +22,7 @@ from mapkeeper.errors import StoreError
 from mapkeeper.mapfolder import GRAPH_SUFFIXES, HISTORY, META, MapFolder, graph_files
 from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store import identity as _identity
-from mapkeeper.store._fs import HashCache, Holder, StoreLock, hash_file, utc_now
+from mapkeeper.store._fs import HashCache, Holder, StoreLock, hash_file, store_os_error, utc_now
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import IdentityMismatch
 from mapkeeper.store.images import stage_image
@@ -179,16 +179,19 @@ class MapStore:
     def writer(self, owner: str) -> Iterator[StoreWriter]:
         """Hold the lock, recover what a killed writer left, and hand out the write interface."""
         with self.lock(owner):
-            self._tidier.wait()
-            self.meta.mkdir(exist_ok=True)
-            for d in (self.objects, self.staging, self.history_dir, self.quarantine_dir):
-                d.mkdir(parents=True, exist_ok=True)
-            if self._txn is None:
-                self._writer.recover()
             try:
-                yield self._writer
-            finally:
-                self._writer.fix_owner()
+                self._tidier.wait()
+                self.meta.mkdir(exist_ok=True)
+                for d in (self.objects, self.staging, self.history_dir, self.quarantine_dir):
+                    d.mkdir(parents=True, exist_ok=True)
+                if self._txn is None:
+                    self._writer.recover()
+                try:
+                    yield self._writer
+                finally:
+                    self._writer.fix_owner()
+            except OSError as exc:  # a full, read-only or not-writable folder: one clear line, never a traceback
+                raise store_os_error(exc, self.root, f"{owner} failed, the kept map is untouched") from exc
 
     # -------------------------------------------------------------- reading
     def kept_version(self) -> Version | None:

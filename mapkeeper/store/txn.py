@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, NoReturn
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import fsync_dir
 from mapkeeper.mapfolder import graph_files
-from mapkeeper.store._fs import Digests, hash_file, os_error_message
+from mapkeeper.store._fs import Digests, hash_file, store_os_error
 from mapkeeper.store.guards import Refusal, StagedSave, first_refusal
 from mapkeeper.store.images import convert_image, stage_image
 from mapkeeper.store.version import Version
@@ -192,9 +192,7 @@ class SaveTransaction:
             shutil.rmtree(self.folder, ignore_errors=True)
         finally:
             self._close()
-        raise StoreError(
-            f"save failed, the kept map is untouched: {os_error_message(exc)}", path=self.writer.folder.root
-        ) from exc
+        raise store_os_error(exc, self.writer.folder.root, "save failed, the kept map is untouched") from exc
 
     def export_as(self, dest: Path, name: str) -> list[Path]:
         """Copy the verified files out as ``dest/<name>.*`` (the pair, the YAML and the image map_saver wrote).
