@@ -72,6 +72,8 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     """Run the supervisor until SIGTERM / SIGINT (or the sim's ``stop``); 0 on a clean stop."""
     spec = loaded.spec
     store = _store(loaded)
+    # held for the process's life: a second supervisor on this folder exits 2 naming this one (issue 14.2)
+    claim = store.claim_supervisor()
     folder = store.folder
     maps_dir = folder.root
     pose, source_name = start_pose(
@@ -139,6 +141,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         return runner.run(Boot(runner.source.clock(), pose, source_name, kept))
     finally:
         source_close()
+        claim.release()
         log.info("mapkeeper supervise: stopped")
 
 

@@ -65,7 +65,7 @@ home pose carries the identity it was made for in a ``<file>.mapid`` sidecar;
 
 from __future__ import annotations
 
-from mapkeeper.store._fs import StoreDiskFull, StoreNotWritable
+from mapkeeper.store._fs import StoreDiskFull, StoreNotWritable, SupervisorRunning
 from mapkeeper.store.bundle import (
     BundleIndex,
     ExportResult,
@@ -100,6 +100,7 @@ __all__ = [
     "SaveTransaction",
     "StoreDiskFull",
     "StoreNotWritable",
+    "SupervisorRunning",
     "Version",
     "export_store",
     "import_bundle",

@@ -29,6 +29,8 @@ __all__ = [
     "StoreDiskFull",
     "StoreLock",
     "StoreNotWritable",
+    "SupervisorLock",
+    "SupervisorRunning",
     "clone_file",
     "free_bytes",
     "hash_and_fsync",
@@ -346,3 +348,88 @@ class StoreLock:
             yield
         finally:
             self.release()
+
+
+class SupervisorRunning(StoreLocked):
+    """Another supervisor holds the maps folder: two would both save, and the last save would win."""
+
+
+@dataclass(frozen=True)
+class SupervisorHolder:
+    """Who holds the supervisor lock: written into the lock file by the holder when it takes it."""
+
+    pid: int
+    user: str
+    command: str
+    since: str
+
+    def describe(self) -> str:
+        """``pid 1234 (user robot, command 'mapkeeper supervise ...', since 2026-10-06T15:37:09Z)``."""
+        return f"pid {self.pid} (user {self.user}, command {self.command!r}, since {self.since})"
+
+
+class SupervisorLock:
+    """``<store>/.mapkeeper/supervisor.lock``: one ``flock`` held by an open descriptor for a process's life.
+
+    Separate from the short writer lock (:class:`StoreLock`): a supervisor takes this once at start and
+    keeps it until it exits, while it takes the writer lock only around each save. The kernel drops the
+    lock with the descriptor, so a killed supervisor (even by SIGKILL) never blocks the next one. The
+    descriptor is close-on-exec: programs the supervisor starts do not inherit the lock.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        """True while this object holds the lock."""
+        return self._fd is not None
+
+    def holder(self) -> SupervisorHolder | None:
+        """The holder recorded in the lock file, or None."""
+        try:
+            doc = json.loads(self.path.read_text(encoding="utf-8"))
+            return SupervisorHolder(int(doc["pid"]), str(doc["user"]), str(doc["command"]), str(doc["since"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
+    def acquire(self, command: str) -> None:
+        """Take the lock for this process's life; SupervisorRunning naming the holder when another has it."""
+        if self._fd is not None:
+            return
+        root = self.path.parent.parent
+        try:
+            self.path.parent.mkdir(exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            raise store_os_error(exc, root, "cannot take the supervisor lock") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            who = self.holder()
+            raise SupervisorRunning(
+                f"another supervisor already runs on this maps folder: {who.describe() if who else 'a process'}"
+                "; two would both save and the last save would win: stop it first",
+                path=root,
+            ) from None
+        record = {
+            "pid": os.getpid(),
+            "user": _user(),
+            "command": command,
+            "since": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ"),
+        }
+        with contextlib.suppress(OSError):  # a full disk: the lock holds, only the record is missing
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        self._fd = fd
+
+    def release(self) -> None:
+        """Give the lock up (at a clean stop; an exit drops it anyway)."""
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)

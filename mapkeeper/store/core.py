@@ -13,6 +13,7 @@ import contextlib
 import os
 import secrets
 import shutil
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,16 @@ from mapkeeper.errors import StoreError
 from mapkeeper.mapfolder import GRAPH_SUFFIXES, HISTORY, META, MapFolder, graph_files
 from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store import identity as _identity
-from mapkeeper.store._fs import HashCache, Holder, StoreLock, hash_file, store_os_error, utc_now
+from mapkeeper.store._fs import (
+    HashCache,
+    Holder,
+    StoreLock,
+    SupervisorHolder,
+    SupervisorLock,
+    hash_file,
+    store_os_error,
+    utc_now,
+)
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import IdentityMismatch
 from mapkeeper.store.images import stage_image
@@ -114,6 +124,7 @@ class MapStore:
         self.warnings: list[str] = []
         """Non-fatal problems of the last operations (tidying after a commit point), for the caller to log."""
         self._lock = StoreLock(self.folder.lock_file)
+        self._supervisor = SupervisorLock(self.folder.supervisor_lock_file)
         self._txn: SaveTransaction | None = None
         self._history = History(self.folder)
         self._tidier = Tidier(self.folder, self._history, history)
@@ -174,6 +185,21 @@ class MapStore:
     def is_locked(self) -> bool:
         """True when any writer holds the store lock now."""
         return self._lock.is_locked()
+
+    def claim_supervisor(self, command: str | None = None) -> SupervisorLock:
+        """Hold ``.mapkeeper/supervisor.lock`` for this process's life (issue 14.2); the supervisor calls it first.
+
+        A second supervisor on the same maps folder gets SupervisorRunning (exit 2) naming the first one's
+        pid, user, command and start time. ``command`` defaults to this process's command line. Keep the
+        returned lock referenced until exit (or ``release()`` it at a clean stop).
+        """
+        self.folder.require()
+        self._supervisor.acquire(command if command is not None else " ".join(sys.argv) or "mapkeeper supervise")
+        return self._supervisor
+
+    def supervisor_holder(self) -> SupervisorHolder | None:
+        """Who holds the supervisor lock, as its holder recorded it (None when nobody recorded one)."""
+        return self._supervisor.holder()
 
     @contextlib.contextmanager
     def writer(self, owner: str) -> Iterator[StoreWriter]:
