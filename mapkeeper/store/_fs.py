@@ -26,12 +26,18 @@ from mapkeeper.fsutil import fsync_dir
 __all__ = [
     "Digests",
     "HashCache",
+    "StoreDiskFull",
     "StoreLock",
+    "StoreNotWritable",
+    "SupervisorLock",
+    "SupervisorRunning",
+    "clone_file",
     "free_bytes",
     "hash_and_fsync",
     "hash_file",
     "os_error_message",
     "replace_symlink",
+    "store_os_error",
     "utc_now",
 ]
 
@@ -139,6 +145,44 @@ def replace_symlink(link: Path, target: str) -> None:
     fsync_dir(link.parent)
 
 
+_FICLONE = 0x40049409
+"""ioctl FICLONE (linux/fs.h): share the source's blocks copy-on-write (btrfs, XFS with reflink, bcachefs)."""
+
+
+def clone_file(src: Path, dest: Path, *, mode: int = 0o444) -> None:
+    """Make ``dest`` a file of its own with ``src``'s content, fsynced: a reflink where the filesystem has
+    them (no blocks copied), else an in-kernel copy (``copy_file_range``, falling back to ``sendfile``).
+
+    ``dest`` must not exist. A write into ``dest`` later can never reach ``src``: they are two inodes.
+    """
+    fin = os.open(src, os.O_RDONLY)
+    try:
+        fout = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            try:
+                fcntl.ioctl(fout, _FICLONE, fin)
+            except OSError:
+                size = os.fstat(fin).st_size
+                done = 0
+                while done < size:
+                    try:
+                        n = os.copy_file_range(fin, fout, size - done, done, done)
+                    except OSError as exc:
+                        if exc.errno not in (errno.EXDEV, errno.ENOSYS, errno.EOPNOTSUPP, errno.EINVAL):
+                            raise
+                        os.lseek(fout, done, os.SEEK_SET)  # copy_file_range with offsets left it at 0
+                        n = os.sendfile(fout, fin, done, size - done)
+                    if n == 0:
+                        raise OSError(errno.EIO, f"{src} shrank while it was copied", str(src)) from None
+                    done += n
+            os.fchmod(fout, mode)
+            os.fsync(fout)
+        finally:
+            os.close(fout)
+    finally:
+        os.close(fin)
+
+
 def free_bytes(path: Path) -> int:
     """Bytes an unprivileged writer may still use on the filesystem holding ``path``."""
     st = os.statvfs(path)
@@ -151,6 +195,43 @@ def os_error_message(exc: OSError) -> str:
         return "no space left on the device (disk full)"
     text = exc.strerror or str(exc)
     return f"{text} ({exc.filename})" if exc.filename else text
+
+
+class StoreNotWritable(StoreError):
+    """The maps folder cannot be written (read-only filesystem, no permission): nothing was changed."""
+
+
+class StoreDiskFull(StoreNotWritable):
+    """The maps filesystem is full (ENOSPC / EDQUOT): the kept map is untouched; try again once there is room.
+
+    The supervisor catches this one to keep running and retry its save later.
+    """
+
+
+_NOT_WRITABLE = (errno.EROFS, errno.EACCES, errno.EPERM)
+
+
+def store_os_error(exc: OSError, root: Path, prefix: str) -> StoreError:
+    """The StoreError for an OSError met by a writer of the store at ``root``: ``<root>: <prefix>: <cause>``.
+
+    One line naming the folder and the cause; :class:`StoreDiskFull` for a full disk,
+    :class:`StoreNotWritable` for a read-only or not-writable folder, else a plain StoreError.
+    """
+    cause = os_error_message(exc)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return StoreDiskFull(f"{prefix}: {cause}", path=root)
+    if exc.errno in _NOT_WRITABLE:
+        return StoreNotWritable(f"{prefix}: {cause} (running as {_user()})", path=root)
+    return StoreError(f"{prefix}: {cause}", path=root)
+
+
+def _user() -> str:
+    import pwd
+
+    try:
+        return pwd.getpwuid(os.geteuid()).pw_name
+    except KeyError:
+        return f"uid {os.geteuid()}"
 
 
 @dataclass(frozen=True)
@@ -214,8 +295,12 @@ class StoreLock:
         if self._depth:
             self._depth += 1
             return
-        self.path.parent.mkdir(exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        root = self.path.parent.parent
+        try:
+            self.path.parent.mkdir(exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise store_os_error(exc, root, "cannot take the store lock, nothing was changed") from None
         deadline = time.monotonic() + wait_s
         while True:
             try:
@@ -234,8 +319,11 @@ class StoreLock:
                     ) from None
                 time.sleep(0.02)
         record = {"owner": owner, "pid": os.getpid(), "since": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ")}
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        except OSError:  # a full disk: the lock itself holds; only the holder's name is not recorded
+            pass
         self._fd = fd
         self._depth = 1
 
@@ -260,3 +348,88 @@ class StoreLock:
             yield
         finally:
             self.release()
+
+
+class SupervisorRunning(StoreLocked):
+    """Another supervisor holds the maps folder: two would both save, and the last save would win."""
+
+
+@dataclass(frozen=True)
+class SupervisorHolder:
+    """Who holds the supervisor lock: written into the lock file by the holder when it takes it."""
+
+    pid: int
+    user: str
+    command: str
+    since: str
+
+    def describe(self) -> str:
+        """``pid 1234 (user robot, command 'mapkeeper supervise ...', since 2026-10-06T15:37:09Z)``."""
+        return f"pid {self.pid} (user {self.user}, command {self.command!r}, since {self.since})"
+
+
+class SupervisorLock:
+    """``<store>/.mapkeeper/supervisor.lock``: one ``flock`` held by an open descriptor for a process's life.
+
+    Separate from the short writer lock (:class:`StoreLock`): a supervisor takes this once at start and
+    keeps it until it exits, while it takes the writer lock only around each save. The kernel drops the
+    lock with the descriptor, so a killed supervisor (even by SIGKILL) never blocks the next one. The
+    descriptor is close-on-exec: programs the supervisor starts do not inherit the lock.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        """True while this object holds the lock."""
+        return self._fd is not None
+
+    def holder(self) -> SupervisorHolder | None:
+        """The holder recorded in the lock file, or None."""
+        try:
+            doc = json.loads(self.path.read_text(encoding="utf-8"))
+            return SupervisorHolder(int(doc["pid"]), str(doc["user"]), str(doc["command"]), str(doc["since"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
+    def acquire(self, command: str) -> None:
+        """Take the lock for this process's life; SupervisorRunning naming the holder when another has it."""
+        if self._fd is not None:
+            return
+        root = self.path.parent.parent
+        try:
+            self.path.parent.mkdir(exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            raise store_os_error(exc, root, "cannot take the supervisor lock") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            who = self.holder()
+            raise SupervisorRunning(
+                f"another supervisor already runs on this maps folder: {who.describe() if who else 'a process'}"
+                "; two would both save and the last save would win: stop it first",
+                path=root,
+            ) from None
+        record = {
+            "pid": os.getpid(),
+            "user": _user(),
+            "command": command,
+            "since": utc_now().strftime("%Y-%m-%dT%H:%M:%SZ"),
+        }
+        with contextlib.suppress(OSError):  # a full disk: the lock holds, only the record is missing
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(record).encode("utf-8"), 0)
+        self._fd = fd
+
+    def release(self) -> None:
+        """Give the lock up (at a clean stop; an exit drops it anyway)."""
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)

@@ -31,7 +31,7 @@ from pathlib import Path, PurePosixPath
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import check_output_path, fsync_dir, make_parent_folders, replace_atomically
 from mapkeeper.mapfolder import HISTORY, META
-from mapkeeper.store._fs import free_bytes, hash_file, os_error_message, utc_now
+from mapkeeper.store._fs import free_bytes, hash_file, os_error_message, store_os_error, utc_now
 from mapkeeper.store.core import MapStore
 from mapkeeper.store.version import (
     MANIFEST,
@@ -240,7 +240,7 @@ def import_bundle(
         try:
             return _import(store, w, bundle, work, replace)
         except OSError as exc:
-            raise StoreError(f"import failed: {os_error_message(exc)}", path=bundle) from exc
+            raise store_os_error(exc, store.root, f"import of {bundle} failed, the kept map is untouched") from exc
         finally:
             shutil.rmtree(work, ignore_errors=True)
 
@@ -422,10 +422,8 @@ def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bund
     else commit it as a new version (nothing in the store is lost)."""
     top = max(store.versions(), key=lambda x: x.seq)
     if first and top.stamp == kept_stamp:
-        w.point_current(kept_stamp)
         kept = read_manifest(store.history_dir / kept_stamp, kept=True)
-        w.sync_links(kept)
-        w.rotate()
+        w.keep_existing(kept)
         return kept
     source = read_manifest(store.history_dir / kept_stamp)
     files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
