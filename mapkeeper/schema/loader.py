@@ -183,9 +183,7 @@ class _Checker:
         self.visiting: set[int] = set()
 
     def fail(self, node: yaml.Node, loc: Loc, why: str) -> SpecError:
-        line = node.start_mark.line + 1
-        item = Located(_dotted(loc), why, line).format(self.path)
-        return SpecError(item, problems=[ErrorItem(why, str(self.path), line, _dotted(loc) or None)], line=line)
+        return SpecError(why, path=self.path, line=node.start_mark.line + 1, field=_dotted(loc) or None)
 
     def visit(self, node: yaml.Node, loc: Loc, depth: int) -> int:
         """The size of ``node`` with its aliases expanded."""

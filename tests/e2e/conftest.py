@@ -8,6 +8,7 @@ must leave nothing behind (namespaces, processes, cgroups, mounts, files).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import shutil
@@ -16,6 +17,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -23,15 +25,17 @@ from scripts.lab import robotlab
 from tests.helpers import REPO, need, need_root, need_tool
 
 ROBOTS = 5
+LAB_WAIT_S = 3600.0  # the lab is one machine-wide resource: wait for another run to finish
 PLAYBOOKS = REPO / "playbooks"
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark every test of this folder ``e2e``."""
+    """Mark every test of this folder ``e2e``; its time limit covers waiting for the lab."""
     here = Path(__file__).parent
     for item in items:
         if Path(str(item.fspath)).is_relative_to(here):
             item.add_marker(pytest.mark.e2e)
+            item.add_marker(pytest.mark.timeout(LAB_WAIT_S + 900))
 
 
 @dataclass
@@ -41,6 +45,7 @@ class PlayResult:
     rc: int
     out: str
     recap: dict[str, dict[str, int]]
+    profile: list[dict[str, Any]]
 
     def changed(self, host: str) -> int:
         """The host's changed= counter."""
@@ -50,6 +55,22 @@ class PlayResult:
         """The host's failed= counter (plus unreachable=)."""
         return self.recap[host]["failed"] + self.recap[host]["unreachable"]
 
+    def ran_on_robot(self, host: str) -> list[str]:
+        """The actions of the tasks that really ran on ``host`` (not skipped, not on the controller)."""
+        return [
+            r["action"].removeprefix("ansible.builtin.").removeprefix("ansible.legacy.")
+            for r in self.profile
+            if r["host"] == host
+            and r["status"] in {"ok", "changed"}
+            and not r["delegated"]
+            and r["action"].removeprefix("ansible.builtin.").removeprefix("ansible.legacy.") not in CONTROLLER_ACTIONS
+        ]
+
+
+CONTROLLER_ACTIONS = {
+    "set_fact", "assert", "debug", "include_tasks", "include_role", "import_role", "validate_argument_spec", "meta",
+}  # fmt: skip
+"""Actions that never reach the robot (Ansible runs them on the controller)."""
 
 _RECAP = re.compile(r"^(\S+)\s+:\s+((?:\w+=\d+\s*)+)$", re.MULTILINE)
 
@@ -60,6 +81,7 @@ class LabControl:
     def __init__(self, lab: robotlab.Lab, work: Path) -> None:
         self.lab = lab
         self.work = work
+        self.plays = 0
 
     def play(
         self,
@@ -78,12 +100,16 @@ class LabControl:
         if check:
             argv += ["--check", "--diff"]
         argv += list(args)
+        self.plays += 1
+        profile = self.work / f"profile-{self.plays}.json"
         env = dict(os.environ)
         env.update(
             ANSIBLE_CONFIG=str(PLAYBOOKS / "ansible.cfg"),
             ANSIBLE_SSH_CONTROL_PATH_DIR=self.lab.control_path_dir,
             ANSIBLE_NOCOLOR="1",
             ANSIBLE_FORCE_COLOR="0",
+            ANSIBLE_CALLBACKS_ENABLED="mapkeeper_profile",
+            MAPKEEPER_PROFILE=str(profile),
             PYTHONWARNINGS="ignore::DeprecationWarning",
         )
         proc = subprocess.run(argv, cwd=PLAYBOOKS, env=env, capture_output=True, text=True, timeout=900, check=False)
@@ -92,7 +118,8 @@ class LabControl:
             m.group(1): {k: int(v) for k, v in (kv.split("=") for kv in m.group(2).split())}
             for m in _RECAP.finditer(proc.stdout.split("PLAY RECAP")[-1])
         }
-        return PlayResult(proc.returncode, out, recap)
+        rows = json.loads(profile.read_text(encoding="utf-8"))["tasks"] if profile.exists() else []
+        return PlayResult(proc.returncode, out, recap, rows)
 
     def sh(self, robot: str, command: str) -> subprocess.CompletedProcess[str]:
         """Run a shell command as root inside a robot (nsenter into its namespaces)."""
@@ -124,7 +151,7 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabControl]:
     need(shutil.which("ansible-playbook", path=str(Path(sys.executable).parent)) is not None, "needs ansible-core")
     with contextlib.ExitStack() as held:
         try:
-            held.enter_context(robotlab.exclusive())
+            held.enter_context(robotlab.exclusive(wait_s=LAB_WAIT_S))
         except robotlab.LabError as exc:
             pytest.fail(str(exc))
         try:

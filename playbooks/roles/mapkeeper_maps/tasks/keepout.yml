@@ -11,7 +11,7 @@
   ansible.builtin.set_fact:
     mapkeeper_maps_keepout_yaml: "{{ lookup('ansible.builtin.file', mapkeeper_maps_keepout_mask) | from_yaml }}"
     mapkeeper_maps_keepout_stage: "{{ mapkeeper_robot.home }}/.cache/mapkeeper/keepout"
-    mapkeeper_maps_keepout_name: "{{ mapkeeper_maps.live }}_keepout"
+    mapkeeper_maps_keepout_name: "{{ mapkeeper_names.keepout_stem }}"
 
 - name: Name the installed image after the live map
   ansible.builtin.set_fact:
@@ -43,7 +43,7 @@
         content: >-
           {{ lookup('ansible.builtin.file', mapkeeper_maps_keepout_mask, rstrip=false)
              | regex_replace('(?m)^image:.*$', 'image: ' ~ mapkeeper_maps_keepout_image) }}
-        dest: "{{ mapkeeper_maps_keepout_stage }}/{{ mapkeeper_maps_keepout_name }}.yaml"
+        dest: "{{ mapkeeper_maps_keepout_stage }}/{{ mapkeeper_names.keepout_mask }}"
         mode: "0644"
       become: true
       become_user: "{{ mapkeeper_robot.user }}"
@@ -54,8 +54,9 @@
           - "{{ mapkeeper_cli }}"
           - keepout
           - check
-          - "{{ mapkeeper_maps_keepout_stage }}/{{ mapkeeper_maps_keepout_name }}.yaml"
-          - "{{ mapkeeper_maps.directory }}/{{ mapkeeper_maps.live }}.yaml"
+          - --same-lattice  # installed masks stay on the map's lattice, so `keepout fit` can carry them
+          - "{{ mapkeeper_maps_keepout_stage }}/{{ mapkeeper_names.keepout_mask }}"
+          - "{{ mapkeeper_maps.directory }}/{{ mapkeeper_names.live_yaml }}"
       become: true
       become_user: "{{ mapkeeper_robot.user }}"
       changed_when: false
@@ -69,7 +70,7 @@
         mode: "0644"
       loop:
         - "{{ mapkeeper_maps_keepout_image }}"
-        - "{{ mapkeeper_maps_keepout_name }}.yaml"
+        - "{{ mapkeeper_names.keepout_mask }}"
       become: true
       become_user: "{{ mapkeeper_robot.user }}"
 
@@ -81,7 +82,7 @@
           - stamp
           - --spec
           - "{{ mapkeeper_spec_on_robot }}"
-          - "{{ mapkeeper_maps.directory }}/{{ mapkeeper_maps_keepout_name }}.yaml"
+          - "{{ mapkeeper_maps.directory }}/{{ mapkeeper_names.keepout_mask }}"
       become: true
       become_user: "{{ mapkeeper_robot.user }}"
       register: mapkeeper_maps_keepout_stamp
