@@ -181,10 +181,14 @@ def _stale(report: Report, notes: Iterable[str]) -> str:
                 f"{escape(_fix(p))}</li>"
             )
         out.append("</ul></div>")
-    fine = [p for p in report.pieces if not p.stale]
+    fine = [p for p in report.pieces if not p.stale and p.identity is not None and p.identity == kept]
+    unknown = [p for p in report.pieces if not p.stale and p not in fine]
     if fine:
         names = ", ".join(f"{p.name} ({_kind(p)})" for p in fine)
         out.append(f'<p class="fine">made for the kept map: {escape(names)}</p>')
+    if unknown:
+        names = ", ".join(f"{p.name} ({_kind(p)})" for p in unknown)
+        out.append(f'<p class="warn">no map identity to check against: {escape(names)}</p>')
     if not report.pieces:
         out.append('<p class="sub">no keepout mask, home pose or last pose in the maps folder</p>')
     out.append("</section>")

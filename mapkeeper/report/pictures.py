@@ -128,5 +128,5 @@ def _file_keys(yaml_path: Path) -> tuple[object, ...]:
             st = p.stat()
             keys.append((st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns))
         except OSError:
-            keys.append(str(p))
+            keys.append(None if keys and keys[0] is not None else str(p))  # no YAML: the path is the key
     return tuple(keys)

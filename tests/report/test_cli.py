@@ -89,7 +89,7 @@ def _rewrite(bundle: Path, dest: Path, change: dict[str, bytes]) -> None:
     ("change", "message"),
     [
         ({"room.data": b"flipped"}, "refusing the bundle, nothing was changed: history/"),
-        ({"../escape.txt": b"x"}, "unsafe member '../escape.txt' in the bundle"),
+        ({"../escape.txt": b"x"}, "unexpected member '../escape.txt': it leaves the bundle"),
     ],
 )
 def test_a_bad_bundle_is_refused_by_the_bundle_checks(
