@@ -55,53 +55,94 @@ class Rendering:
         return col * self.pixels_per_cell, row * self.pixels_per_cell
 
 
-def _classes(m: OccupancyMap) -> np.ndarray:
-    """Per cell in image order: 0 free, 1 occupied, 2 unknown, 3.. partial (kept as grey)."""
-    d = m.image_order()
-    out = np.full(d.shape, 2, dtype=np.uint8)
-    out[d == 0] = 0
-    out[d == 100] = 1
+def _block_max(codes: np.ndarray, f: int) -> np.ndarray:
+    """The highest code of each ``f`` x ``f`` block of a uint8 array (pads with 0).
+
+    With codes ranked by priority (occupied 2 > free 1 > unknown 0; keepout 2 > unconstrained 1) one
+    maximum is the reduction "occupied wins, then free, then unknown". It runs as ``f`` element-wise
+    maxima over row slabs, then over columns: contiguous SIMD passes, a few ms for 4000 x 4000 cells
+    (a reshape + ``any`` over two strided axes took 20 times longer, and needed one pass per class).
+    """
+    h, w = codes.shape
+    hp, wp = -(-h // f) * f, -(-w // f) * f
+    if (hp, wp) != (h, w):
+        padded = np.zeros((hp, wp), dtype=np.uint8)
+        padded[:h, :w] = codes
+        codes = padded
+    slabs = codes.reshape(hp // f, f, wp)
+    rows = slabs[:, 0, :].copy()
+    for i in range(1, f):
+        np.maximum(rows, slabs[:, i, :], out=rows)
+    cols = rows.reshape(hp // f, wp // f, f)
+    out: np.ndarray = cols[:, :, 0].copy()
+    for i in range(1, f):
+        np.maximum(out, cols[:, :, i], out=out)
     return out
 
 
-def _reduce(flags: np.ndarray, f: int) -> np.ndarray:
-    """Block-any of a bool array by integer factor f (pads with False)."""
-    h, w = flags.shape
-    hp, wp = -(-h // f) * f, -(-w // f) * f
-    if (hp, wp) != (h, w):
-        padded = np.zeros((hp, wp), dtype=bool)
-        padded[:h, :w] = flags
-        flags = padded
-    return np.asarray(flags.reshape(hp // f, f, wp // f, f).any(axis=(1, 3)))
+def _ranked(high: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """uint8 codes 2 where ``high``, else 1 where ``low``, else 0 (the ranks :func:`_block_max` keeps).
+
+    ``high`` is a temporary bool array the caller hands over: its buffer becomes the codes, in place
+    (a 16 MB temporary less per picture; a uint8 add is SIMD, a shift is not).
+    """
+    codes = high.view(np.uint8)
+    np.add(codes, codes, out=codes)
+    np.maximum(codes, low.view(np.uint8), out=codes)
+    return codes
+
+
+class _AppliedCache:
+    """The last mask applied to a lattice: its lethal and unconstrained map cells (grid order, read-only).
+
+    What Nav2 makes of a mask depends on the mask and the map's lattice (size, origin, resolution) only,
+    not on the map's cells: a report drawing one mask on fifty versions of a map applies it once. One
+    entry, holding the mask itself, so an identity check (``is``) cannot match another mask.
+    """
+
+    def __init__(self) -> None:
+        self._entry: tuple[OccupancyMap, tuple[object, ...], np.ndarray, np.ndarray] | None = None
+
+    def get(self, mask: OccupancyMap, m: OccupancyMap) -> tuple[np.ndarray, np.ndarray]:
+        from mapkeeper.maps.maskfilter import apply_mask
+
+        lattice = (m.width, m.height, m.origin, m.resolution)
+        e = self._entry
+        if e is None or e[0] is not mask or e[1] != lattice:
+            applied = apply_mask(mask, m)
+            lethal, loose = applied.keepout(), applied.unconstrained()
+            lethal.flags.writeable = loose.flags.writeable = False
+            e = self._entry = (mask, lattice, lethal, loose)
+        return e[2], e[3]
+
+
+_APPLIED = _AppliedCache()
 
 
 def _mask_on_map(mask: OccupancyMap, m: OccupancyMap) -> tuple[np.ndarray, np.ndarray]:
     """(lethal, unconstrained free) map cells in image order, the mask applied as KeepoutFilter does.
 
     Any mask is drawn (another resolution or an offset lattice too): what is red is what Nav2
-    makes lethal, what is amber is free map space the mask says nothing about.
+    makes lethal, what is amber is free map space the mask says nothing about. Both are new arrays
+    (flipped views of them: indexing and the block maxima need no C-order copy).
     """
-    from mapkeeper.maps.maskfilter import apply_mask
-
-    applied = apply_mask(mask, m)
-    lethal = applied.keepout()[::-1]
-    loose = (applied.unconstrained() & (m.data == 0))[::-1]
-    return np.ascontiguousarray(lethal), np.ascontiguousarray(loose)
+    lethal, unconstrained = _APPLIED.get(mask, m)
+    loose = np.logical_and(unconstrained, m.data == 0)
+    return lethal[::-1].copy(), loose[::-1]
 
 
 def _cells_rgb(m: OccupancyMap, mask: OccupancyMap | None, down: int) -> np.ndarray:
     """One float RGB pixel per cell (per ``down`` x ``down`` block when reduced), mask tints applied."""
-    cls = _classes(m)
     keep = loose = np.zeros((0, 0), dtype=bool)
-    if down > 1:
-        occ = _reduce(cls == 1, down)
-        free = _reduce(cls == 0, down) & ~occ
-        grey = np.full(occ.shape, COLORS["unknown"][0], dtype=np.uint8)
-        grey[free] = COLORS["free"][0]
-        grey[occ] = COLORS["occupied"][0]
-        if mask is not None:
-            keep, loose = (_reduce(a, down) for a in _mask_on_map(mask, m))
-            loose &= ~keep
+    if down > 1:  # per block: occupied wins, then free, then unknown (partial cells count as unknown)
+        d = m.image_order()
+        blocks = _block_max(_ranked(d == 100, d == 0), down)
+        grey = np.full(blocks.shape, COLORS["unknown"][0], dtype=np.uint8)
+        grey[blocks == 1] = COLORS["free"][0]
+        grey[blocks == 2] = COLORS["occupied"][0]
+        if mask is not None:  # keepout wins over unconstrained
+            tints = _block_max(_ranked(*_mask_on_map(mask, m)), down)
+            keep, loose = tints == 2, tints == 1
     else:
         lut = np.full(256, COLORS["unknown"][0], dtype=np.uint8)
         levels = np.arange(0, 101)

@@ -30,6 +30,7 @@ __all__ = [
     "VersionEntry",
     "collect",
     "content_security_policy",
+    "paint",
     "pictures_of",
     "render_html",
 ]
@@ -55,9 +56,14 @@ def pictures_of(report: Report, painter: Painter) -> dict[str, Picture]:
     return pics
 
 
-def render_html(report: Report, root: Path, *, title: str) -> str:
-    """The report's HTML page; the keepout mask the pictures draw is read from the maps folder ``root``."""
+def paint(report: Report, root: Path) -> tuple[dict[str, Picture], list[str]]:
+    """Every thumbnail of the report (:func:`pictures_of`) and the notes about the pieces (a mask that does
+    not load); the keepout mask is read from the maps folder ``root``."""
     painter = Painter(root, report.pieces)
-    pics = pictures_of(report, painter)
-    notes = [painter.mask_error] if painter.mask_error else []
+    return pictures_of(report, painter), ([painter.mask_error] if painter.mask_error else [])
+
+
+def render_html(report: Report, root: Path, *, title: str) -> str:
+    """The report's HTML page with its pictures (see :func:`paint`)."""
+    pics, notes = paint(report, root)
     return render_page(report, pics.get, title=title, notes=notes)

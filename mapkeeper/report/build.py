@@ -8,10 +8,12 @@ removed again, whatever happens: nothing is extracted anywhere else and nothing 
 from __future__ import annotations
 
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from mapkeeper.report import Report, collect, render_html
+from mapkeeper.report import Report, collect, paint, render_html
+from mapkeeper.report.page import render_page
 from mapkeeper.store import MapStore, unpack_for_reading
 
 __all__ = ["Made", "from_bundle", "from_store"]
@@ -30,9 +32,19 @@ def _title(robot: str, bundle: bool) -> str:
 
 
 def from_store(store: MapStore, *, robot: str, page: bool) -> Made:
-    """The report of a live maps folder (``page``: also render the HTML with its pictures)."""
-    report = collect(store, robot=robot)
-    return Made(report, render_html(report, store.root, title=_title(robot, False)) if page else None)
+    """The report of a live maps folder (``page``: also render the HTML with its pictures).
+
+    With a page, ``verify`` (hashing every file: hashlib releases the GIL) runs on a worker thread while
+    the pictures are drawn (numpy releases it too): on a robot's two or four cores the page costs about
+    the larger of the two instead of their sum.
+    """
+    if not page:
+        return Made(collect(store, robot=robot), None)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mapkeeper-verify") as pool:
+        verifying = pool.submit(store.verify)
+        pics, notes = paint(collect(store, robot=robot, verified=[]), store.root)
+        report = collect(store, robot=robot, verified=verifying.result())
+    return Made(report, render_page(report, pics.get, title=_title(robot, False), notes=notes))
 
 
 def from_bundle(bundle: Path, like: MapStore, *, robot: str, page: bool) -> Made:

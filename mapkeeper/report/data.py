@@ -325,12 +325,14 @@ def _lock(store: MapStore) -> tuple[str | None, str]:
     return None, "free: no writer holds the store now"
 
 
-def _where(store: MapStore, bundle: BundleIndex | None) -> tuple[list[Problem], dict[str, Any]]:
+def _where(
+    store: MapStore, bundle: BundleIndex | None, verified: list[Problem] | None
+) -> tuple[list[Problem], dict[str, Any]]:
     """The verification and the state fields that depend on where the data comes from (folder or bundle)."""
     if bundle is None:
         usage = shutil.disk_usage(store.root)
         holder, lock_note = _lock(store)
-        return store.verify(), {
+        return store.verify() if verified is None else verified, {
             "source": "store",
             "root": str(store.root),
             "verify_how": "every version against its manifest and the kept links (mapkeeper maps verify)",
@@ -363,9 +365,14 @@ def _where(store: MapStore, bundle: BundleIndex | None) -> tuple[list[Problem], 
     }
 
 
-def collect(store: MapStore, *, robot: str, bundle: BundleIndex | None = None) -> Report:
-    """Read ``store`` into a :class:`Report` (``bundle``: the store is a checked bundle unpacked in a temp folder)."""
-    problems, where = _where(store, bundle)
+def collect(
+    store: MapStore, *, robot: str, bundle: BundleIndex | None = None, verified: list[Problem] | None = None
+) -> Report:
+    """Read ``store`` into a :class:`Report` (``bundle``: the store is a checked bundle unpacked in a temp folder).
+
+    ``verified``: the result of ``store.verify()`` when the caller ran it already (beside the pictures).
+    """
+    problems, where = _where(store, bundle, verified)
     versions = _versions(store, _problems_by_version(problems))
     kept = next((v for v in versions if v.kept), None)
     state = StoreState(
