@@ -13,9 +13,9 @@ PY=${PYTHON:-python3}
 # Packages the tests use: systemd-analyze (unit checks), systemd-nspawn + debootstrap (real systemd
 # robots), sshd/ssh (Ansible over real SSH), shellcheck (generated scripts), the headers systemd-python
 # builds against, zstd (cached robot root tree), python3-venv (Debian's python3 has no ensurepip
-# without it, so `python3 -m venv` cannot install pip).
+# without it, so `python3 -m venv` cannot install pip), chromium (the report's real-browser test).
 SYSTEM_PACKAGES=(systemd systemd-container debootstrap shellcheck libsystemd-dev pkg-config gcc python3-dev
-  python3-venv openssh-server openssh-client iproute2 zstd rsync ca-certificates)
+  python3-venv openssh-server openssh-client iproute2 zstd rsync ca-certificates chromium)
 
 say() { echo "dev.sh: $*" >&2; }
 
@@ -161,7 +161,7 @@ case "${1:-}" in
     python_setup dev
     shift
     names=("$@")
-    [ ${#names[@]} -gt 0 ] || names=(spec maps store supervisor bags deploy)
+    [ ${#names[@]} -gt 0 ] || names=(spec maps store supervisor bags report deploy)
     rc=0
     for n in "${names[@]}"; do
       echo "== bench_$n"

@@ -300,6 +300,8 @@ def test_backup_lands_in_a_dated_folder_with_its_checksum(lab: LabControl, backu
     assert backup.parent.parent.name.endswith("Z") and len(backup.parent.parent.name) == 16
     info = json.loads((backup.parent / "export.json").read_text(encoding="utf-8"))
     assert info["robot"] == "robot1" and info["kept"]
+    page = (backup.parent / "report.html").read_text(encoding="utf-8")  # maps report --from-bundle
+    assert page.startswith("<!DOCTYPE html>") and "(backup bundle)" in page and f'data-stamp="{info["kept"]}"' in page
     assert lab.out("robot1", "ls -A /home/lab1/.cache/mapkeeper") == ""
 
 

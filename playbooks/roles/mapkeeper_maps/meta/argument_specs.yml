@@ -15,7 +15,7 @@ argument_specs:
     options:
       mapkeeper_maps_backup_dir:
         type: path
-        description: Controller folder that receives <UTC stamp>/<robot>/maps.tar and SHA256SUMS.
+        description: Controller folder that receives <UTC stamp>/<robot>/maps.tar, SHA256SUMS and report.html.
   restore:
     short_description: Restore one robot's kept map from its history or from a backup bundle.
     description:

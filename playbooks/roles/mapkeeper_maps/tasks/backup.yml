@@ -68,6 +68,26 @@
         fail_msg: "{{ inventory_hostname }}: the fetched bundle's sha256 differs from the robot's"
         quiet: true
 
+    - name: Write the bundle's report next to it (read without restoring, checked as maps import checks it)
+      ansible.builtin.command:
+        argv:
+          - "{{ mapkeeper_controller_python }}"
+          - -m
+          - mapkeeper
+          - maps
+          - report
+          - --spec
+          - "{{ mapkeeper_spec }}"
+          - --from-bundle
+          - "{{ mapkeeper_maps_backup_local }}/maps.tar"
+          - -o
+          - "{{ mapkeeper_maps_backup_local }}/report.html"
+      environment:
+        PYTHONPATH: "{{ mapkeeper_source }}"  # the controller's checkout, as render_fleet.py imports it
+        PYTHONDONTWRITEBYTECODE: "1"
+      delegate_to: localhost
+      changed_when: true  # a new file in the new dated folder
+
     - name: Record the checksum and what the bundle holds
       ansible.builtin.copy:
         dest: "{{ mapkeeper_maps_backup_local }}/{{ item.name }}"
