@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 from mapkeeper import __version__
 from mapkeeper.errors import RenderError
 from mapkeeper.mapfolder import HISTORY, MapFolder
+from mapkeeper.onrobot import ON_ROBOT, RESOLVED, package_dir, resolved_spec
 from mapkeeper.rendertree import (
     MANIFEST,
     ChangedFile,
@@ -49,6 +50,7 @@ __all__ = [
     "GENERATORS",
     "MANIFEST",
     "ON_ROBOT",
+    "RESOLVED",
     "ChangedFile",
     "Drift",
     "Generator",
@@ -67,18 +69,10 @@ TEMPLATES = Path(__file__).with_name("templates")
 LAUNCH_FILES = ("slam.launch.py", "nav.launch.py", "nav_slam.launch.py")
 
 IDENTITY_KEYS = {"kept": "identity", "mask": "map_identity"}
-"""Where the launch file finds the two identities it compares: the kept version's manifest.json
-(``identity``, mapkeeper/store/version.py Version.to_json) and the mask's ``.mapid`` sidecar
-(``map_identity``, mapkeeper/store/identity.py stamp_identity); tests/render/test_keepout_identity.py
-runs the rendered check against a folder the store made."""
-
-ON_ROBOT = {
-    "venv": "/opt/mapkeeper/venv",
-    "cli": "/opt/mapkeeper/venv/bin/mapkeeper",
-    "spec_dir": "/etc/mapkeeper",
-    "unit_dir": "/etc/systemd/system",
-}
-"""Where things live on the robot (shared with the playbooks; see CONTRACTS.md)."""
+"""Where the launch file finds the two identities it compares: the manifest.json of the version
+``.mapkeeper/current`` names (``identity``, mapkeeper/store/version.py Version.to_json) and the mask's
+``.mapid`` sidecar (``map_identity``, mapkeeper/store/identity.py stamp_identity);
+tests/render/test_keepout_identity.py runs the rendered check against a folder the store made."""
 
 _CACHE_FORMAT = 3
 
@@ -306,8 +300,8 @@ def _paths(loaded: LoadedSpec, folder: MapFolder) -> dict[str, Any]:
     robot, maps = loaded.spec.robot, loaded.spec.maps
     d = maps.directory
     ros_prefix = f"/opt/ros/{robot.ros_distro}"
-    package_dir = f"{robot.workspace}/src/{robot.package}"
-    config = f"{package_dir}/config"
+    package = package_dir(robot.workspace, robot.package)
+    config = f"{package}/config"
     return {
         "maps": d,
         "kept": f"{d}/{maps.kept}",
@@ -315,7 +309,7 @@ def _paths(loaded: LoadedSpec, folder: MapFolder) -> dict[str, Any]:
         "original": f"{d}/{maps.original}",
         "keepout_mask": f"{d}/{folder.keepout_mask_name}",
         "keepout_mask_id": str(MapFolder.identity_file(folder.keepout_mask)),
-        "kept_manifest": f"{folder.current}/{VERSION_MANIFEST}",
+        "kept_pointer": str(folder.current),
         "last_pose": f"{d}/{maps.last_pose}",
         "home_pose": f"{d}/{maps.home_pose}",
         "history": f"{d}/{HISTORY}",
@@ -329,11 +323,11 @@ def _paths(loaded: LoadedSpec, folder: MapFolder) -> dict[str, Any]:
         "spec": f"{ON_ROBOT['spec_dir']}/{robot.name}.yaml",
         # The package folder is where the deploy puts config/ and launch/; the launch files open their
         # configuration there by absolute path, so nothing depends on what the package's setup.py installs.
-        "package_dir": package_dir,
+        "package_dir": package,
         "slam_params": f"{config}/slam.yaml",
         "nav2_params": f"{config}/nav2.yaml",
         "keepout_params": f"{config}/keepout.yaml",
-        "launch": {n: f"{package_dir}/launch/{n}" for n in LAUNCH_FILES},
+        "launch": {n: f"{package}/launch/{n}" for n in LAUNCH_FILES},
     }
 
 
@@ -453,6 +447,7 @@ def context(loaded: LoadedSpec) -> dict[str, Any]:
         "nav2": _nav2_context(loaded),
         "maps": maps,
         "names": folder.to_json(),
+        "version_manifest": VERSION_MANIFEST,
         "identity_keys": IDENTITY_KEYS,
         "paths": paths,
         "launch_opens": _launch_opens(paths, spec.keepout.enabled),
@@ -524,12 +519,16 @@ def render_generator(name: str, ctx: Mapping[str, Any], env: jinja2.Environment 
 
 
 def render(loaded: LoadedSpec) -> dict[str, str]:
-    """Every file of the robot, plus MANIFEST.json, sorted by path. Pure: no I/O besides reading templates."""
+    """Every file of the robot, plus spec.resolved.json and MANIFEST.json, sorted by path.
+
+    Pure: no I/O besides reading templates.
+    """
     ctx = context(loaded)
     env = environment()
     files: dict[str, str] = {}
     for name in GENERATORS:
         files.update(render_generator(name, ctx, env))
+    files[RESOLVED] = resolved_spec(loaded, ctx, files)  # what the playbooks read (mapkeeper/onrobot.py)
     files[MANIFEST] = manifest(files)
     return dict(sorted(files.items()))
 

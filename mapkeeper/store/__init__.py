@@ -65,7 +65,15 @@ home pose carries the identity it was made for in a ``<file>.mapid`` sidecar;
 
 from __future__ import annotations
 
-from mapkeeper.store.bundle import ExportResult, ImportResult, export_store, import_bundle
+from mapkeeper.store._fs import StoreDiskFull, StoreNotWritable, SupervisorRunning
+from mapkeeper.store.bundle import (
+    BundleIndex,
+    ExportResult,
+    ImportResult,
+    export_store,
+    import_bundle,
+    unpack_for_reading,
+)
 from mapkeeper.store.core import (
     GuardRefused,
     IdentityMismatch,
@@ -74,9 +82,11 @@ from mapkeeper.store.core import (
     RestoreResult,
     SaveTransaction,
 )
+from mapkeeper.store.quarantine import Quarantined
 from mapkeeper.store.version import FileEntry, Problem, Version
 
 __all__ = [
+    "BundleIndex",
     "ExportResult",
     "FileEntry",
     "GuardRefused",
@@ -84,10 +94,15 @@ __all__ = [
     "ImportResult",
     "MapStore",
     "Problem",
+    "Quarantined",
     "RemapResult",
     "RestoreResult",
     "SaveTransaction",
+    "StoreDiskFull",
+    "StoreNotWritable",
+    "SupervisorRunning",
     "Version",
     "export_store",
     "import_bundle",
+    "unpack_for_reading",
 ]

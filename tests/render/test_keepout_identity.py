@@ -106,7 +106,7 @@ def test_a_mask_made_for_the_old_map_is_not_served_after_a_remap(
         ("no mask", "no mask "),
         ("no sidecar", "has no map identity"),
         ("unreadable sidecar", "has no map identity"),
-        ("no kept map", "no kept map identity in "),
+        ("no kept map", "no kept map identity (store pointer "),
     ],
 )
 def test_a_mask_without_the_kept_identity_is_not_served(

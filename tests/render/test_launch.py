@@ -115,7 +115,7 @@ def test_nav_launch_as_written(seed_files: dict[str, str]) -> None:
     assert f"NAV2_PARAMS = '{CONFIG}/nav2.yaml'" in text
     assert f"KEEPOUT_PARAMS = '{CONFIG}/keepout.yaml'" in text
     assert "KEEPOUT_MASK = '/home/burgerbarn/maps/room_live_keepout.yaml'" in text
-    assert "KEPT_MANIFEST = '/home/burgerbarn/maps/.mapkeeper/current/manifest.json'" in text
+    assert "KEPT_POINTER = '/home/burgerbarn/maps/.mapkeeper/current'" in text
     servers = [(p, e, n) for p, e, n, _ in _constant(text, "NAV2_SERVERS")]
     # nav2_bringup humble navigation_launch.py 43-49 (order) and 114-183 (packages, executables)
     assert servers == [
