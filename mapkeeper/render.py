@@ -37,7 +37,7 @@ from mapkeeper.rendertree import (
     write_tree,
 )
 from mapkeeper.schema.models import Navigation
-from mapkeeper.schema.nav2 import resolve_nav2
+from mapkeeper.schema.nav2 import nest, resolve_nav2
 from mapkeeper.schema.nav2_nodes import LIFECYCLE_MANAGER, LIFECYCLE_NODES, NAV2_BRINGUP, NODES, PROCESSES
 from mapkeeper.store.version import MANIFEST as VERSION_MANIFEST
 
@@ -198,16 +198,7 @@ def ros_block(params: Mapping[str, Any], node_keys: tuple[str, ...] | list[str])
         lines.append(f"{'  ' * depth}{key}:")
     base = len(node_keys)
     lines.append(f"{'  ' * base}ros__parameters:")
-    tree: dict[str, Any] = {}
-    leaves: set[str] = set(params)
-    for name, value in params.items():
-        parts = name.split(".")
-        # nested under every prefix that is no parameter itself; from the first one that is, joined
-        cut = next((i for i in range(1, len(parts)) if ".".join(parts[:i]) in leaves), len(parts))
-        node = tree
-        for part in parts[: cut - 1]:
-            node = node.setdefault(part, {})
-        node[".".join(parts[cut - 1 :])] = value
+    tree = nest(dict(params))
     stack: list[tuple[int, str, Any]] = [(base + 1, k, v) for k, v in reversed(tree.items())]
     while stack:
         depth, key, value = stack.pop()

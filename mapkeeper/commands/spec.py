@@ -119,12 +119,7 @@ def _diff(args: argparse.Namespace) -> int:
 
 
 def _import(args: argparse.Namespace) -> int:
-    import yaml
-
-    from mapkeeper import printer
     from mapkeeper.errors import UsageError
-    from mapkeeper.schema.slam import DERIVED
-    from mapkeeper.schema.slam_import import import_slam_yaml
 
     launch_vars: dict[str, str] = {}
     for item in args.var:
@@ -132,12 +127,136 @@ def _import(args: argparse.Namespace) -> int:
         if not eq or not name:
             raise UsageError(f"--var {item!r}: give NAME=VALUE (e.g. --var namespace=robot1)")
         launch_vars[name] = value
+    if args.slam_yaml is None and args.nav2 is None:
+        raise UsageError("give the robot's slam_toolbox parameter file, its Nav2 parameter file (--nav2 FILE), or both")
+    if args.nav2 is None:
+        return _import_slam(args, launch_vars)
+    if args.slam_yaml is None:
+        return _import_nav2(args, launch_vars)
+    return _import_both(args, launch_vars)
+
+
+def _import_both(args: argparse.Namespace, launch_vars: dict[str, str]) -> int:
+    """Both files: one fragment; the frames both imply must agree (slam_toolbox and Nav2 look up the same TF)."""
+    import yaml
+
+    from mapkeeper import printer
+    from mapkeeper.errors import SpecError
+    from mapkeeper.schema.nav2_import import import_nav2_yaml
+    from mapkeeper.schema.slam_import import import_slam_yaml
+
+    slam = import_slam_yaml(args.slam_yaml, version=args.version, node=args.node, launch_vars=launch_vars)
+    nav2 = import_nav2_yaml(args.nav2, launch_vars=launch_vars)
+    if args.json:
+        emit_json({"ok": slam.ok and nav2.ok, "slam": slam.to_json(), "nav2": nav2.to_json()})
+        slam.raise_errors()
+        nav2.raise_errors()
+        return 0
+    _report_slam(args.slam_yaml, slam)
+    _report_nav2(args.nav2, nav2)
+    slam.raise_errors()
+    nav2.raise_errors()
+    fragment = slam.fragment()
+    for key, value in nav2.frames.items():
+        seen = fragment["frames"].get(key)
+        if seen is not None and seen != value:
+            raise SpecError(
+                f"frames.{key}: {args.slam_yaml} gives slam_toolbox {seen!r}, {args.nav2} gives Nav2 {value!r}: "
+                "the two would look up different frames; fix one file first"
+            )
+    fragment["frames"].update(nav2.frames)
+    fragment.update({k: v for k, v in nav2.fragment().items() if k != "frames"})
+    printer.line("\n".join([*_slam_header(args.slam_yaml, slam), *_nav2_header(args.nav2, nav2)]))
+    printer.line(
+        yaml.safe_dump(fragment, sort_keys=False, default_flow_style=False, allow_unicode=True, width=10_000).rstrip(
+            "\n"
+        )
+    )
+    return 0
+
+
+def _import_nav2(args: argparse.Namespace, launch_vars: dict[str, str]) -> int:
+    import yaml
+
+    from mapkeeper import printer
+    from mapkeeper.schema.nav2_import import import_nav2_yaml
+
+    result = import_nav2_yaml(args.nav2, launch_vars=launch_vars)
+    if args.json:
+        emit_json(result.to_json())
+        result.raise_errors()
+        return 0
+    _report_nav2(args.nav2, result)
+    result.raise_errors()
+    text = yaml.safe_dump(
+        result.fragment(), sort_keys=False, default_flow_style=False, allow_unicode=True, width=10_000
+    )
+    printer.line("\n".join(_nav2_header(args.nav2, result)))
+    printer.line(text.rstrip("\n"))
+    return 0
+
+
+def _report_nav2(src: Path, result: Any) -> None:
+    """What was routed, dropped and noted, on stderr (use_sim_time once, not once per node)."""
+    from mapkeeper import printer
+
+    def at(line: int | None) -> str:
+        return f"{src}:{line}" if line else str(src)
+
+    for note in result.notes:
+        printer.warn(f"{at(note['line'])}: {note['message']}")
+    sim_time = [d for d in result.dropped if d["name"] == "use_sim_time"]
+    if sim_time:
+        printer.warn(
+            f"{src}: use_sim_time not imported ({len(sim_time)} nodes): {sim_time[0]['message'].split(': ', 1)[1]}"
+        )
+    for item in result.dropped:
+        if item["name"] != "use_sim_time":
+            printer.warn(f"{at(item['line'])}: {item['field']}: {item['message']}")
+    for item in result.routed:
+        if not item["to"].startswith("frames."):
+            printer.warn(f"{at(item['line'])}: {item['field']} {item['message']}")
+    if result.not_set:
+        printer.warn(
+            f"{src}: not configured there, so rendered with nav2_bringup's stock block: {', '.join(result.not_set)}"
+        )
+
+
+def _nav2_header(src: Path, result: Any) -> list[str]:
+    nodes = ", ".join(f"{k} (line {line})" for k, line in result.lines.items())
+    lines = [f"# imported from {src}: the Nav2 nodes {nodes}", "# replace the spec's navigation.nav2_params with it"]
+    if result.frames:
+        lines.append("# frames: the costmaps', bt_navigator's and the behaviors' frames (render writes them back)")
+    if result.keepout:
+        lines.append("# keepout: the topics of its keepout filter (render merges the filter into the global costmap)")
+    return lines
+
+
+def _import_slam(args: argparse.Namespace, launch_vars: dict[str, str]) -> int:
+    import yaml
+
+    from mapkeeper import printer
+    from mapkeeper.schema.slam_import import import_slam_yaml
+
     src = args.slam_yaml
     result = import_slam_yaml(src, version=args.version, node=args.node, launch_vars=launch_vars)
     if args.json:
         emit_json(result.to_json())  # with errors, the boundary below adds nothing to stdout
         result.raise_errors()
         return 0
+    _report_slam(src, result)
+    result.raise_errors()
+    text = yaml.safe_dump(
+        result.fragment(), sort_keys=False, default_flow_style=False, allow_unicode=True, width=10_000
+    )
+    printer.line("\n".join(_slam_header(src, result)))
+    printer.line(text.rstrip("\n"))
+    return 0
+
+
+def _report_slam(src: Path, result: Any) -> None:
+    from mapkeeper import printer
+    from mapkeeper.schema.slam import DERIVED
 
     def at(line: int | None) -> str:
         return f"{src}:{line}" if line else str(src)
@@ -155,7 +274,11 @@ def _import(args: argparse.Namespace) -> int:
         for m in result.not_set:
             if m["imported"]:
                 printer.warn(f"  {m['name']}: {m['message']}")
-    result.raise_errors()
+
+
+def _slam_header(src: Path, result: Any) -> list[str]:
+    from mapkeeper.schema.slam import DERIVED
+
     blocks = ", ".join(f"{b['name']} (line {b['lines'][0]})" for b in result.blocks)
     lines = [
         f"# imported from {src} for node {result.node} (blocks: {blocks}) against the stock slam_toolbox "
@@ -170,12 +293,7 @@ def _import(args: argparse.Namespace) -> int:
             "# lidar.range_max is what the file's max_laser_range needs; if the lidar reaches less, lower it and keep "
             "max_laser_range as an override (at most 1 m / 25% above it)"
         )
-    text = yaml.safe_dump(
-        result.fragment(), sort_keys=False, default_flow_style=False, allow_unicode=True, width=10_000
-    )
-    printer.line("\n".join(lines))
-    printer.line(text.rstrip("\n"))
-    return 0
+    return lines
 
 
 def _schema(args: argparse.Namespace) -> int:
@@ -240,16 +358,20 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     p = sub.add_parser(
         "import",
-        help="turn an existing slam_toolbox parameter file into a spec fragment that validates",
+        help="turn a robot's slam_toolbox and/or Nav2 parameter files into a spec fragment that validates",
         description="Read a robot's slam_toolbox parameter file as the node reads it (rcl's parser, rclcpp's "
         "node-name matching: slam_toolbox:, /**:, /**: -> slam_toolbox:, namespaces, $(var ...)) and print the "
         "spec fragment that renders the same parameters: frames and lidar for the derived parameters, "
         "slam.overrides for values that differ from the stock mapper_params_online_async.yaml (reason from "
         "the line's comment), kept_map_parameters and start_order for the start settings. What is not "
-        "imported, and what the file leaves at code defaults, is reported on stderr (or in --json). Exit 2 "
-        "when the node would refuse a value or a parameter is unknown.",
+        "imported, and what the file leaves at code defaults, is reported on stderr (or in --json). With --nav2 "
+        "FILE the robot's Nav2 parameter file becomes navigation.nav2_params (every node mapkeeper's navigation "
+        "starts, as it read the file; frames and the keepout filter's topics routed to frames and keepout, "
+        "use_sim_time and nodes mapkeeper does not start reported); with both files, one fragment (their frames "
+        "must agree; --json: {ok, slam, nav2}). Exit 2 when a node would refuse a value or a parameter is unknown.",
     )
-    p.add_argument("slam_yaml", type=Path, help="the robot's slam_toolbox parameter file")
+    p.add_argument("slam_yaml", type=Path, nargs="?", help="the robot's slam_toolbox parameter file")
+    p.add_argument("--nav2", type=Path, metavar="FILE", help="the robot's Nav2 parameter file (e.g. config/nav2.yaml)")
     p.add_argument("--version", default="2.6.10", choices=["2.6.10"], help="slam_toolbox release (default 2.6.10)")
     p.add_argument(
         "--node",

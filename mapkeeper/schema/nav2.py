@@ -44,9 +44,11 @@ __all__ = [
     "ResolvedNav2",
     "check_leaf",
     "flatten",
+    "nest",
     "refuse_control_message",
     "resolve_nav2",
     "stock",
+    "stock_type_problem",
 ]
 
 KEEPOUT_FILTER = "keepout_filter"
@@ -273,28 +275,58 @@ def _rule_problem(node: str, name: str, value: Any, frames: dict[str, str]) -> s
     return None
 
 
-def _stock_type_problems(node: str, flat: dict[str, Any], out: list[Nav2Finding]) -> None:
-    """A value whose type differs from the stock file's value of the same parameter (same plugin)."""
+def stock_type_problem(node: str, name: str, value: Any, flat: dict[str, Any]) -> str | None:
+    """Why ``value`` has another type than nav2_bringup's stock value of the same parameter and plugin (or None).
+
+    ``flat`` is the node's whole block (for the plugin of ``name``'s namespace): another plugin under the same
+    name declares its own parameters, so stock types do not apply to it.
+    """
     table = stock()["nodes"][node]
     params, lines = table["params"], table["lines"]
+    if name not in params:
+        return None
+    mine, theirs = _plugin_of(name, flat), _plugin_of(name, params)
+    if mine is not None and mine != theirs:
+        return None
+    want, got = _kind(params[name]), _kind(value)
+    if want == got:
+        return None
+    hint = f": write {float(value)!r}" if (want, got) == ("double", "integer") else ""
+    return (
+        f"{value!r} is {_article(got)} {got.replace('_', ' ')}, but Nav2 declares {name} {_article(want)} "
+        f"{want.replace('_', ' ')} (nav2_bringup's nav2_params.yaml:{lines[name]} has {params[name]!r}): "
+        f"{_WHY_TYPE}{hint}"
+    )
+
+
+def _article(kind: str) -> str:
+    return "an" if kind[0] in "aeiou" else "a"
+
+
+def _stock_type_problems(node: str, flat: dict[str, Any], out: list[Nav2Finding]) -> None:
     for name, value in flat.items():
-        if name not in params:
-            continue
-        mine, theirs = _plugin_of(name, flat), _plugin_of(name, params)
-        if mine is not None and mine != theirs:
-            continue  # another plugin under the same name declares its own parameters
-        want, got = _kind(params[name]), _kind(value)
-        if want == got:
-            continue
-        hint = f": write {float(value)!r}" if (want, got) == ("double", "integer") else ""
-        out.append(
-            Nav2Finding(
-                ("navigation", "nav2_params", node, *name.split(".")),
-                f"{value!r} is {'an' if got[0] in 'aeiou' else 'a'} {got.replace('_', ' ')}, but Nav2 declares {name} "
-                f"{'an' if want[0] in 'aeiou' else 'a'} {want.replace('_', ' ')} (nav2_bringup's nav2_params.yaml:"
-                f"{lines[name]} has {params[name]!r}): {_WHY_TYPE}{hint}",
-            )
-        )
+        why = stock_type_problem(node, name, value, flat)
+        if why is not None:
+            out.append(Nav2Finding(("navigation", "nav2_params", node, *name.split(".")), why))
+
+
+def nest(params: dict[str, Any]) -> dict[str, Any]:
+    """Flat names joined by '.' -> nested mappings, as Nav2's own files are written (rcl reads both alike).
+
+    A name that is also the prefix of others (``a`` and ``a.b``) stays joined at its parent's level, since a
+    YAML key cannot be a value and a mapping at once.
+    """
+    tree: dict[str, Any] = {}
+    leaves = set(params)
+    for name, value in params.items():
+        parts = name.split(".")
+        # nested under every prefix that is no parameter itself; from the first one that is, joined
+        cut = next((i for i in range(1, len(parts)) if ".".join(parts[:i]) in leaves), len(parts))
+        node = tree
+        for part in parts[: cut - 1]:
+            node = node.setdefault(part, {})
+        node[".".join(parts[cut - 1 :])] = value
+    return tree
 
 
 def _derived(node: str, frames: dict[str, str]) -> dict[str, Any]:

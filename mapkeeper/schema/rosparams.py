@@ -52,7 +52,7 @@ from typing import Any, Literal
 
 import yaml
 
-from mapkeeper.errors import SpecError
+from mapkeeper.errors import ErrorItem, SpecError
 from mapkeeper.schema.rclscalar import rcl_scalar
 
 __all__ = [
@@ -63,6 +63,7 @@ __all__ = [
     "RosValue",
     "matches",
     "parse_param_text",
+    "raise_refused",
     "rcl_scalar",
     "read_param_file",
     "resolve_node",
@@ -512,3 +513,18 @@ def resolve_node(blocks: list[Block], fqn: str, path: Path) -> Resolved:
                 shadowed.append((entry.name, values[entry.name], v))
             values[entry.name] = v
     return Resolved(fqn, values, tuple(used), tuple(ignored), tuple(shadowed))
+
+
+def raise_refused(source: str, errors: list[dict[str, Any]], who: str) -> None:
+    """SpecError (exit 2) listing every refused value of an imported file (``who``: "the node", "a Nav2 node").
+
+    ``errors`` are ``{"message", "line", "field"}`` items, as the importers collect them; nothing when empty.
+    """
+    if not errors:
+        return
+    items = [ErrorItem(e["message"], source, e["line"], e["field"]) for e in errors]
+    raise SpecError(
+        f"{len(items)} value(s) {who} would refuse, nothing imported:\n  " + "\n  ".join(i.format() for i in items),
+        path=source,
+        problems=items,
+    )

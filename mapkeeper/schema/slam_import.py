@@ -33,10 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mapkeeper.errors import ErrorItem, SpecError
+from mapkeeper.errors import SpecError
 from mapkeeper.schema.rosparams import (
     PARAMS_KEY,
     RosValue,
+    raise_refused,
     read_param_file,
     resolve_node,
     validate_node_fqn,
@@ -141,15 +142,7 @@ class ImportResult:
 
     def raise_errors(self) -> None:
         """SpecError (exit 2) listing every value the node or the spec refuses (and unknown names); else nothing."""
-        if self.ok:
-            return
-        items = [ErrorItem(e["message"], self.source, e["line"], e["field"]) for e in self.errors]
-        raise SpecError(
-            f"{len(items)} value(s) the node or the spec would refuse, nothing imported:\n  "
-            + "\n  ".join(i.format() for i in items),
-            path=self.source,
-            problems=items,
-        )
+        raise_refused(self.source, self.errors, "the node or the spec")
 
     def to_json(self) -> dict[str, Any]:
         """The whole result as one JSON document (``ok`` and ``errors`` as every --json error document)."""
