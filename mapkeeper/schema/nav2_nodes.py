@@ -9,6 +9,8 @@ the kept map) and every node respawns:
 - the lifecycle nodes, in the order the lifecycle manager brings them up (lines 43-49);
 - each node's package, executable and remappings (lines 114-183): the controller publishes
   ``cmd_vel_nav``, which the velocity smoother turns into the robot's ``cmd_vel`` (lines 122, 182-183);
+  one change: the behavior server publishes ``cmd_vel_nav`` too, so that the smoother is the only
+  ``/cmd_vel`` publisher (the seed's driver latches an e-stop on a second one);
   the ``/tf -> tf`` remappings (lines 57-58) only matter in a namespace, which mapkeeper never uses;
 - ``lifecycle_manager_navigation`` with ``autostart`` and ``node_names`` (lines 184-192).
 
@@ -76,7 +78,10 @@ PROCESSES: tuple[Nav2Process, ...] = (
     Nav2Process("controller_server", "nav2_controller", "controller_server", (("cmd_vel", "cmd_vel_nav"),)),
     Nav2Process("smoother_server", "nav2_smoother", "smoother_server"),
     Nav2Process("planner_server", "nav2_planner", "planner_server"),
-    Nav2Process("behavior_server", "nav2_behaviors", "behavior_server"),
+    # humble's behaviors publish cmd_vel themselves (nav2_behaviors timed_behavior.hpp:130) beside the
+    # smoother: a second /cmd_vel publisher, on which the seed's driver latches an e-stop ("the driver
+    # latches an e-stop on two publishers"); through the smoother, as Nav2 does from Iron on
+    Nav2Process("behavior_server", "nav2_behaviors", "behavior_server", (("cmd_vel", "cmd_vel_nav"),)),
     Nav2Process("bt_navigator", "nav2_bt_navigator", "bt_navigator"),
     Nav2Process("waypoint_follower", "nav2_waypoint_follower", "waypoint_follower"),
     Nav2Process(

@@ -183,6 +183,9 @@ def test_nav2_gets_the_robots_cmd_vel_and_the_spec_autostart(
     files = maps_spec({"topics": {"cmd_vel": "/base/cmd_vel"}, "navigation": {"autostart": False}})
     nodes = _by_name(_nodes(files["launch/nav.launch.py"]))
     assert nodes["controller_server"]["remappings"] == [("cmd_vel", "cmd_vel_nav")]
+    # humble's behaviors would publish /cmd_vel beside the smoother: the seed's driver latches an e-stop on a
+    # second publisher, so they go through the smoother (tests/ros/test_rendered_launch.py sees one publisher)
+    assert nodes["behavior_server"]["remappings"] == [("cmd_vel", "cmd_vel_nav")]
     assert nodes["velocity_smoother"]["remappings"] == [
         ("cmd_vel", "cmd_vel_nav"),
         ("cmd_vel_smoothed", "/base/cmd_vel"),
