@@ -14,7 +14,8 @@ Each case runs `mapkeeper.cli.main` in-process (a traceback there is an exceptio
 a per-case alarm (a hang raises a BaseException no ``except Exception`` can swallow). A refusal
 (exit 2) must be one ``error:`` line and leave nothing written; ``--json`` output must be one JSON
 document. The cases are fixed (derandomized) so CI is stable; MAPKEEPER_FUZZ_RANDOM=1 explores new
-ones and MAPKEEPER_FUZZ_SCALE=N runs N times as many. The number of cases tried is printed at the end.
+ones, MAPKEEPER_FUZZ_SCALE=N runs N times as many and MAPKEEPER_FUZZ_EXAMPLES=N exactly N per test.
+The number of cases tried is printed at the end.
 """
 
 from __future__ import annotations
@@ -45,13 +46,14 @@ pytestmark = pytest.mark.fuzz
 
 CASE_TIMEOUT_S = 30.0  # one bag check of these small bags takes well under a second
 SCALE = max(1, int(os.environ.get("MAPKEEPER_FUZZ_SCALE", "1")))
+EXAMPLES = int(os.environ.get("MAPKEEPER_FUZZ_EXAMPLES", "0"))  # per test, as the other fuzz suites take it
 RANDOM = os.environ.get("MAPKEEPER_FUZZ_RANDOM", "") not in ("", "0")
 TRIED: Counter[str] = Counter()
 
 
 def _settings(examples: int) -> settings:
     return settings(
-        max_examples=examples * SCALE,
+        max_examples=EXAMPLES or examples * SCALE,
         deadline=None,
         database=None,
         derandomize=not RANDOM,
