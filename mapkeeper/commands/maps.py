@@ -208,6 +208,7 @@ def _restore(args: argparse.Namespace) -> int:
                 "identity": r.version.identity,
                 "identity_changed": r.identity_changed,
                 "removed": r.removed,
+                "rewritten": r.rewritten,
                 "checksums": [{"file": n, "kept": a, "manifest": b, "equal": a == b} for n, a, b in r.checksums],
             }
         )
@@ -220,6 +221,8 @@ def _restore(args: argparse.Namespace) -> int:
             printer.line(f"{n:<{name_w}}{a[:12]:<14}{b[:12]:<{stamp_w + 2}}{'equal' if a == b else 'DIFFERENT'}")
         for n in r.removed:
             printer.line(f"removed stale {store.root / n} (not part of {r.source.stamp})")
+        for note in r.rewritten:
+            printer.line(f"fixed the live image of {r.source.stamp}: {note}")
         printer.line(
             f"restored {r.source.stamp} as the kept map (new version {r.version.stamp}); start navigation again"
         )

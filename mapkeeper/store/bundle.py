@@ -42,7 +42,7 @@ from mapkeeper.store.version import (
     read_manifest,
     verify_files,
 )
-from mapkeeper.store.writer import StagedFiles, StoreWriter
+from mapkeeper.store.writer import StoreWriter
 
 __all__ = [
     "BUNDLE_FORMAT",
@@ -366,6 +366,7 @@ def _add_version(store: MapStore, v: Version, d: Path, stamp: str, bundle: Path)
 def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: bool) -> ImportResult:
     _unpack(bundle, work)
     b = _checked(bundle, work, store)
+    _check_live(store, b, bundle)
     current = store.kept_version()
     if current is not None and not replace:
         raise StoreError(
@@ -421,16 +422,46 @@ def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bund
     """Make the bundle's kept version the store's: point at it when it is the newest of an empty store,
     else commit it as a new version (nothing in the store is lost)."""
     top = max(store.versions(), key=lambda x: x.seq)
-    if first and top.stamp == kept_stamp:
-        kept = read_manifest(store.history_dir / kept_stamp, kept=True)
-        w.keep_existing(kept)
-        return kept
     source = read_manifest(store.history_dir / kept_stamp)
-    files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
-    kept, _ = w.commit_version(
-        files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
-    )
-    return kept
+    files, notes, stage = w.restage(source, store.live_formats)  # the live image as every save's (10.8)
+    try:
+        if first and top.stamp == kept_stamp and not notes and set(files) == set(source.files):
+            kept = read_manifest(store.history_dir / kept_stamp, kept=True)
+            w.keep_existing(kept)
+            return kept
+        kept, _ = w.commit_version(
+            files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
+        )
+        return kept
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _check_live(store: MapStore, b: _Bundle, bundle: Path) -> None:
+    """Phase 1 too: the kept version's live image, finished as the import will finish it, must load."""
+    from mapkeeper.errors import MapFileError
+    from mapkeeper.store.images import finish_live_image, normalize_image_key
+
+    src = b.work / HISTORY / b.kept_stamp
+    yaml_name = store.folder.live_yaml_name
+    if not (src / yaml_name).is_file():
+        return
+    trial = b.work / ".live-check"
+    trial.mkdir()
+    for n in store.folder.live_names:
+        if (src / n).is_file():
+            shutil.copyfile(src / n, trial / n)
+    try:
+        finish_live_image(trial / yaml_name, normalize_image_key(trial / yaml_name, trial), store.live_formats)
+    except MapFileError as exc:
+        raise StoreError(
+            f"refusing the bundle, nothing was changed: the live image of {b.kept_stamp} does not load as "
+            f"navigation needs it: {exc.message}",
+            path=bundle,
+        ) from None
+    finally:
+        shutil.rmtree(trial, ignore_errors=True)
 
 
 @dataclass(frozen=True)

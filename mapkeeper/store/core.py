@@ -15,7 +15,7 @@ import secrets
 import shutil
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -40,7 +40,7 @@ from mapkeeper.store.quarantine import Quarantined, read_quarantine
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.txn import GuardRefused, SaveTransaction
 from mapkeeper.store.version import Problem, Version, read_manifest, verify_files
-from mapkeeper.store.writer import StagedFiles, StoreWriter
+from mapkeeper.store.writer import StoreWriter
 
 if TYPE_CHECKING:
     from mapkeeper.schema.loader import LoadedSpec
@@ -66,6 +66,8 @@ class RestoreResult:
     checksums: list[tuple[str, str, str]]  # (file, sha256 at the kept path now, sha256 in the source manifest)
     removed: list[str]
     identity_changed: bool
+    rewritten: list[str] = field(default_factory=list)
+    """What the restore fixed in the source's live image (map_saver's traps, issue 10.8)."""
 
 
 @dataclass(frozen=True)
@@ -493,11 +495,18 @@ class MapStore:
                     path=source.path,
                 )
             before = self.identity()
-            files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
-            version, removed = w.commit_version(
-                files, why="restore", identity=source.identity, restored_from=stamp, note=f"restored from {stamp}"
-            )
+            files, notes, stage = w.restage(source, self.live_formats)
+            try:
+                version, removed = w.commit_version(
+                    files, why="restore", identity=source.identity, restored_from=stamp, note=f"restored from {stamp}"
+                )
+            finally:
+                if stage is not None:
+                    shutil.rmtree(stage, ignore_errors=True)
+            # the files carried over unchanged: the kept path now against the source's manifest
             checks = [
-                (n, hash_file(self.root / n)[0], source.files[n].sha256) for n in sorted(source.files) if n in files
+                (n, hash_file(self.root / n)[0], source.files[n].sha256)
+                for n in sorted(files)
+                if files[n][1] is not None
             ]
-        return RestoreResult(version, source, checks, removed, before is not None and before != source.identity)
+        return RestoreResult(version, source, checks, removed, before is not None and before != source.identity, notes)

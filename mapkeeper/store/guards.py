@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 from mapkeeper.errors import MapkeeperError
 from mapkeeper.store._fs import free_bytes
-from mapkeeper.store.images import load_map, normalize_image_key
+from mapkeeper.store.images import finish_live_image, normalize_image_key
 from mapkeeper.store.version import Version
 
 if TYPE_CHECKING:
@@ -73,11 +73,18 @@ class StagedSave:
     policy: GrowthGuard
     driven_m: float
     turned_rad: float
+    live_formats: tuple[str, ...] = ("pgm",)
+    """``maps.live_formats``: the formats the live image is kept in."""
 
     @cached_property
     def image(self) -> Path:
         """The staged image the YAML names (its ``image:`` made a bare name); MapFileError when it cannot."""
         return normalize_image_key(self.image_yaml, self.folder)
+
+    @cached_property
+    def live(self) -> tuple[dict[str, Path], list[str]]:
+        """The finished live image (:func:`~mapkeeper.store.images.finish_live_image`): files and notes."""
+        return finish_live_image(self.image_yaml, self.image, self.live_formats)
 
     def graph_bytes(self) -> int:
         """Size of the staged graph pair."""
@@ -138,14 +145,14 @@ def disk_not_full(s: StagedSave) -> Refusal | None:
 
 
 def image_loads(s: StagedSave) -> Refusal | None:
-    """map_saver wrote the image and it loads as Nav2 loads it (a first map may be its pose graph only)."""
+    """map_saver wrote the image; in the live formats, with map_saver's traps fixed (issue 10.8), it loads as
+    Nav2 loads it and keeps every unknown cell unknown (a first map may be its pose graph only)."""
     if not s.image_yaml.is_file():
         if s.why == "first map":
             return None  # a first map kept as its pose graph only (install_live_map.sh copied just that)
         return Refusal("no image", f"save_map wrote no {s.image_yaml.name} (no /map received yet?)")
     try:
-        _ = s.image
-        load_map(s.image_yaml)
+        _ = s.live  # fixed as navigation must load it, then loaded as Nav2 does (unknown cells stay unknown)
     except MapkeeperError as exc:
         return Refusal("image does not load", str(exc))
     return None

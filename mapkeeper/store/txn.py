@@ -22,7 +22,7 @@ from mapkeeper.fsutil import fsync_dir
 from mapkeeper.mapfolder import graph_files
 from mapkeeper.store._fs import Digests, hash_file, store_os_error
 from mapkeeper.store.guards import Refusal, StagedSave, first_refusal
-from mapkeeper.store.images import convert_image, stage_image
+from mapkeeper.store.images import stage_image
 from mapkeeper.store.version import Version
 from mapkeeper.store.writer import StoreWriter
 
@@ -72,6 +72,9 @@ class SaveTransaction:
         self._open = True
         self._verified: tuple[dict[str, Path], Digests | None] | None = None
         self._kept_copy: Future[Path] | None = None
+        self.notes: list[str] = []
+        self._saver_image: Path | None = None
+        """What the store changed in the staged live image (map_saver's traps), for the caller to log."""
 
     def __enter__(self) -> SaveTransaction:
         return self
@@ -112,6 +115,7 @@ class SaveTransaction:
             policy=self._guard,
             driven_m=driven_m,
             turned_rad=turned_rad,
+            live_formats=self._live_formats,
         )
 
     def verify(self, *, driven_m: float = 0.0, turned_rad: float = 0.0) -> dict[str, Path]:
@@ -158,17 +162,14 @@ class SaveTransaction:
             shutil.rmtree(future.result(), ignore_errors=True)
 
     def _files(self, save: StagedSave) -> dict[str, Path]:
-        """The version's files: the pair, and the image YAML, its image and every other live format."""
+        """The version's files: the pair, and the finished live image (its YAML and every live format)."""
         files = {p.name: p for p in save.graph}
         if not save.image_yaml.is_file():
             return files  # a first map kept as its pose graph only (the image guard allowed it)
-        files[save.image_yaml.name] = save.image_yaml
-        files[save.image.name] = save.image
-        for fmt in self._live_formats:
-            other = self.image_base.with_suffix(f".{fmt}")
-            if not other.exists():
-                convert_image(save.image, other)
-            files[other.name] = other
+        live, notes = save.live
+        self.notes.extend(notes)
+        self._saver_image = save.image
+        files.update(live)
         return files
 
     def _refuse(self, r: Refusal, driven_m: float, turned_rad: float) -> NoReturn:
@@ -207,7 +208,7 @@ class SaveTransaction:
         out: list[Path] = []
         yaml_path = self.image_base.with_suffix(".yaml")
         if yaml_path.name in files:
-            stage_image(yaml_path, dest / name)
+            stage_image(yaml_path, dest / name, image=self._saver_image)  # the image map_saver wrote
             out.append(dest / f"{name}.yaml")
         for src_name, dest_name in reversed(list(zip(names.graph_names, graph_files(name), strict=True))):
             target = dest / dest_name

@@ -22,6 +22,7 @@ from mapkeeper.store._fs import Digests, hash_and_fsync, hash_file, os_error_mes
 from mapkeeper.store.checkout import Checkout
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import graph_identity
+from mapkeeper.store.images import finish_live_image, normalize_image_key
 from mapkeeper.store.quarantine import write_reason
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.version import FileEntry, Version, read_manifest, verify_files
@@ -150,6 +151,37 @@ class StoreWriter:
         # objects/ itself is not fsynced: the version folder's own links keep the data; a lost object
         # name only costs one missed dedupe.
         return entries
+
+    def restage(self, source: Version, formats: tuple[str, ...]) -> tuple[StagedFiles, list[str], Path | None]:
+        """``source``'s files for a new version (restore, import): the graph as it is, the live image finished.
+
+        The live image goes through :func:`~mapkeeper.store.images.finish_live_image` like every save's
+        (issue 10.8: a version made before it still carries map_saver's traps). Unchanged files keep their
+        entries (no copy, no hash); returns the files, what was changed, and the staging folder to remove.
+        """
+        files: StagedFiles = {n: (source.path / n, e) for n, e in source.files.items()}
+        yaml_name = self.folder.live_yaml_name
+        if yaml_name not in source.files:
+            return files, [], None  # a version of the pose graph only
+        live = set(self.folder.live_names)
+        stage = self.folder.staging / f"restage_{secrets.token_hex(4)}"
+        stage.mkdir(parents=True)
+        try:
+            shutil.copyfile(source.path / yaml_name, stage / yaml_name)
+            for n in source.files:
+                if n in live and n != yaml_name:
+                    os.link(source.path / n, stage / n)
+            image = normalize_image_key(stage / yaml_name, stage)
+            finished, notes = finish_live_image(stage / yaml_name, image, formats)
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        for n in live & set(files):
+            del files[n]
+        for n, path in finished.items():
+            same = n in source.files and (n != yaml_name or not notes)
+            files[n] = (source.path / n, source.files[n]) if same else (path, None)
+        return files, notes, stage
 
     def keep_existing(self, version: Version) -> None:
         """Make a version already in history the kept one: its kept copy first, then the commit point."""
