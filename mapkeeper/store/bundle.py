@@ -193,11 +193,17 @@ def _unpack(bundle: Path, dest: Path) -> None:
             for m in members:
                 _unpack_member(tar, m, bundle, dest)
     except (tarfile.TarError, EOFError, zlib.error, lzma.LZMAError) as exc:
-        raise StoreError(f"not a readable tar: {exc}", path=bundle) from None
+        raise StoreError(f"not a readable tar: {_one_line(exc)}", path=bundle) from None
     except OSError as exc:
         if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
             raise
-        raise StoreError(f"not a readable tar: {exc}", path=bundle) from None
+        raise StoreError(f"not a readable tar: {_one_line(exc)}", path=bundle) from None
+
+
+def _one_line(exc: BaseException) -> str:
+    """tarfile's reason on one line (``file could not be opened successfully:`` lists each method below)."""
+    lines = [ln.strip(" -") for ln in str(exc).splitlines() if ln.strip()]
+    return "; ".join(lines)[:300] or type(exc).__name__
 
 
 def _unpack_member(tar: tarfile.TarFile, m: tarfile.TarInfo, bundle: Path, dest: Path) -> None:

@@ -5,9 +5,10 @@ A kept or live name resolves ``room.posegraph -> .mapkeeper/current/room.posegra
 (a reflink where the filesystem has them, else a real copy). A write through a kept name (an operator's
 ``sudo cp new.posegraph ~/maps/room.posegraph``: root ignores the 0444 mode) therefore changes only that
 copy: every history version, and the content-addressed object other versions share, stays as it was
-(issue 10.9). The copy records each file's inode, size and mtime in ``.state.json``; a file that no
-longer matches (written through, replaced, removed) is named by ``verify`` and put back from the intact
-history by the next writer, the written file kept aside in ``.mapkeeper/replaced/`` so nothing is lost.
+(issue 10.9). The copy records each file's size and mtime in ``.state.json``; a file that no longer
+matches them and no longer has the manifest's checksum (written through, replaced, removed) is named by
+``verify`` and put back from the intact history by the next writer, the written file kept aside in
+``.mapkeeper/replaced/`` so nothing is lost.
 
 The copy of a version is made and flushed before ``current`` moves to it, with one rename(2): the commit
 point. ``current`` names the kept version (its stamp) and holds the kept names' files at once, so the two
@@ -28,7 +29,7 @@ from pathlib import Path
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import atomic_write_text, fsync_dir
 from mapkeeper.mapfolder import HISTORY, META, MapFolder
-from mapkeeper.store._fs import HashCache, clone_file, replace_symlink
+from mapkeeper.store._fs import HashCache, clone_file, hash_file, replace_symlink
 from mapkeeper.store.version import Problem, Version, check_name
 
 __all__ = ["CHECKOUT", "STATE", "Checkout", "Pointer", "read_current", "read_pointer"]
@@ -36,12 +37,13 @@ __all__ = ["CHECKOUT", "STATE", "Checkout", "Pointer", "read_current", "read_poi
 CHECKOUT = "checkout"
 STATE = ".state.json"
 
-Stat = tuple[int, int, int]
+Stat = tuple[int, int]
 
 
 def _stat(p: Path) -> Stat:
+    """Size and mtime: a write changes them; a copy of the whole folder (cp -a, rsync -a) keeps them."""
     st = p.lstat()
-    return st.st_ino, st.st_size, st.st_mtime_ns
+    return st.st_size, st.st_mtime_ns
 
 
 def read_pointer(link: Path, parent: str, base: Path) -> tuple[str | None, str | None]:
@@ -152,25 +154,38 @@ class Checkout:
         replace_symlink(self.folder.current, f"{CHECKOUT}/{stamp}")
 
     def changed(self, version: Version) -> list[str]:
-        """The files of the kept copy of ``version`` that are missing or no longer the store's own copy.
+        """The files of the kept copy of ``version`` that are missing or no longer have its content.
 
-        Cheap (stat only): a write, a replacement or a removal changes the inode, size or mtime recorded
-        when the copy was made. ``verify`` compares the full checksums too (:meth:`problems`).
+        Cheap in the usual case: a file whose size and mtime are those recorded when the copy was made is
+        taken as unchanged; only a file whose stat differs is hashed (a write changes the mtime; a copy
+        of the folder that did not keep it costs one hash, after which the record is brought up to date).
+        ``verify`` compares every checksum (:meth:`problems`).
         """
         d = self.dir / version.stamp
         try:
             raw = json.loads((d / STATE).read_text(encoding="utf-8"))
-            state = {str(n): tuple(v) for n, v in raw.items()} if isinstance(raw, dict) else {}
+            state = {str(n): tuple(v)[-2:] for n, v in raw.items()} if isinstance(raw, dict) else {}
         except (OSError, ValueError, TypeError):
             state = {}
         out: list[str] = []
-        for name in sorted(version.files):
+        stale = False
+        for name, entry in sorted(version.files.items()):
+            p = d / name
             try:
-                now: tuple[int, ...] | None = _stat(d / name)
+                now: tuple[int, ...] | None = _stat(p) if p.is_file() and not p.is_symlink() else None
             except OSError:
                 now = None
-            if now is None or state.get(name) != now or not (d / name).is_file():
-                out.append(name)
+            if now is not None and state.get(name) == now:
+                continue
+            if now is not None and hash_file(p) == (entry.sha256, entry.size):
+                stale = True
+                continue
+            out.append(name)
+        if stale and not out:
+            with contextlib.suppress(OSError):  # only a record: the next writer hashes again without it
+                fresh = {n: _stat(d / n) for n in version.files}
+                (d / STATE).unlink(missing_ok=True)
+                atomic_write_text(d / STATE, json.dumps(fresh, sort_keys=True) + "\n", mode=0o444)
         return out
 
     def problems(self, version: Version, cache: HashCache) -> list[Problem]:

@@ -63,7 +63,7 @@ def file_entry(raw: object, what: str) -> FileEntry:
 def _shape(raw: object) -> str:
     """A short description of a JSON value's shape, for an error message."""
     if isinstance(raw, dict):
-        return "an object with keys " + ", ".join(sorted(map(str, raw)))[:120]
+        return "an object with keys " + ", ".join(sorted(repr(k) for k in raw))[:120]
     return {list: "a list", str: "a string", bool: "a boolean", type(None): "null"}.get(type(raw), type(raw).__name__)
 
 

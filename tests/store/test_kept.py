@@ -227,6 +227,19 @@ def test_an_old_layout_store_is_named_and_upgraded_by_the_next_writer(robot: Rob
 # ---------------------------------------------------------------------------------------------- 10.9
 
 
+@pytest.mark.parametrize("keep_times", [True, False])
+def test_a_copied_folder_is_not_taken_for_a_write_through(robot: Robot, keep_times: bool) -> None:
+    """cp -a / rsync -a (or a copy that drops mtimes) of a whole folder: the kept copy is still the store's."""
+    copy = robot.tmp / "copy"
+    subprocess.run(["cp", "-a" if keep_times else "-rP", str(robot.maps), str(copy)], check=True)
+    s = make_store(copy, live_formats=("pgm", "png"))
+    assert s.verify() == []
+    with s.writer("test"):
+        pass
+    assert s.warnings == [] and not (copy / ".mapkeeper" / "replaced").exists()
+    assert s.verify() == []
+
+
 @pytest.fixture
 def robot_user_store() -> Iterator[Robot]:
     """A robot folder owned by the robot's user (uid 4242) in a folder that user can reach."""
