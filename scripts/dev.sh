@@ -13,9 +13,9 @@ PY=${PYTHON:-python3}
 # Packages the tests use: systemd-analyze (unit checks), systemd-nspawn + debootstrap (real systemd
 # robots), sshd/ssh (Ansible over real SSH), shellcheck (generated scripts), the headers systemd-python
 # builds against, zstd (cached robot root tree), python3-venv (Debian's python3 has no ensurepip
-# without it, so `python3 -m venv` cannot install pip).
+# without it, so `python3 -m venv` cannot install pip), chromium (the report's real-browser test).
 SYSTEM_PACKAGES=(systemd systemd-container debootstrap shellcheck libsystemd-dev pkg-config gcc python3-dev
-  python3-venv openssh-server openssh-client iproute2 zstd rsync ca-certificates)
+  python3-venv openssh-server openssh-client iproute2 zstd rsync ca-certificates chromium)
 
 say() { echo "dev.sh: $*" >&2; }
 
@@ -100,17 +100,23 @@ make_venv() {
 }
 
 # systemd-python (optional) builds from source against libsystemd; without the headers (not root) it
-# is skipped and the notify tests skip instead of failing the whole set-up. Retried once they exist.
+# is skipped and the notify tests skip instead of failing the whole set-up. Retried once the headers
+# exist; a build that failed is retried only by the next full set-up (not on every run).
 systemd_python() {
+  local log="$VENV/systemd-python.log"
   "$VENV/bin/python" -c 'import systemd.daemon' 2>/dev/null && return 0
+  if [ "${1:-}" = quiet ] && [ -e "$log" ]; then return 0; fi
   if ! pkg-config --exists libsystemd 2>/dev/null || ! command -v gcc >/dev/null; then
     [ "${1:-}" = quiet ] ||
       say "systemd-python skipped: needs libsystemd-dev, pkg-config, gcc, python3-dev; the notify tests skip"
     return 0
   fi
   say "building systemd-python against libsystemd"
-  "$VENV/bin/python" -m pip install -q "systemd-python>=234" >"$VENV/systemd-python.log" 2>&1 ||
-    say "systemd-python did not build (see $VENV/systemd-python.log); the notify tests skip"
+  if "$VENV/bin/python" -m pip install -q "systemd-python>=234" >"$log" 2>&1; then
+    rm -f "$log"
+  else
+    say "systemd-python did not build (see $log); the notify tests skip"
+  fi
 }
 
 # The virtualenv with mapkeeper (editable) and the extra $1 (test, or dev = test + linters). Set-up
@@ -155,7 +161,7 @@ case "${1:-}" in
     python_setup dev
     shift
     names=("$@")
-    [ ${#names[@]} -gt 0 ] || names=(spec maps store supervisor bags deploy)
+    [ ${#names[@]} -gt 0 ] || names=(spec maps store supervisor bags report deploy)
     rc=0
     for n in "${names[@]}"; do
       echo "== bench_$n"

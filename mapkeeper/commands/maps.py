@@ -1,4 +1,5 @@
-"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp).
+"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp,
+report).
 
 Every command takes ``--spec`` (default $MAPKEEPER_SPEC): the store is the spec's
 ``maps.directory``. Restore, commit-remap and import refuse while the navigation
@@ -9,6 +10,7 @@ names another program to ask) or while another writer holds the store lock.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -40,6 +42,32 @@ def _store(args: argparse.Namespace) -> MapStore:
     return store
 
 
+def _os_errors_as_store_errors(verb: str, handler: Callable[[argparse.Namespace], int]) -> Any:
+    """``handler``, with an OSError the store did not word itself (an unreadable folder, a mask file that
+    cannot be written) turned into one line, exit 2 (issue 14.7). A closed stdout stays the CLI's."""
+
+    def run(args: argparse.Namespace) -> int:
+        from mapkeeper.errors import StoreError
+        from mapkeeper.store._fs import os_error_message
+
+        try:
+            return handler(args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise StoreError(f"maps {verb} failed: {os_error_message(exc)}") from exc
+
+    return run
+
+
+def _warnings(store: MapStore) -> None:
+    """Print what the store noticed and repaired on the way (a lost pointer, a written-through kept file)."""
+    from mapkeeper import printer
+
+    for w in store.warnings:
+        printer.warn(w)
+
+
 def _mb(n: int) -> str:
     return f"{n / 1e6:.2f} MB"
 
@@ -59,6 +87,7 @@ def _list(args: argparse.Namespace) -> int:
     store = _store(args)
     versions = store.versions()
     problems = {v.stamp: store.verify_version(v) for v in versions}
+    kept_problems = store.kept_problems()
     if args.json:
         docs = []
         for v in versions:
@@ -72,6 +101,7 @@ def _list(args: argparse.Namespace) -> int:
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
                 "legacy_files": [str(p) for p in store.legacy_files()],
+                "kept_problems": [p.format() for p in kept_problems],
                 "versions": docs,
             }
         )
@@ -105,6 +135,8 @@ def _list(args: argparse.Namespace) -> int:
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
+    for problem in kept_problems:
+        printer.warn(f"the kept map is not whole: {problem.format()}")
     if not versions:
         printer.line("no versions yet: install the first map with `mapkeeper maps install-first NAME`")
     return 0
@@ -140,7 +172,9 @@ def _install_first(args: argparse.Namespace) -> int:
 
     store = _store(args)
     name = args.name or store.original
-    if not store.install_first(name):
+    installed = store.install_first(name)
+    _warnings(store)
+    if not installed:
         p = store.kept_paths[0]
         try:
             st = p.stat()
@@ -165,6 +199,7 @@ def _restore(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.restore(args.stamp)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -198,6 +233,7 @@ def _commit_remap(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.commit_remap(args.dir)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -240,7 +276,9 @@ def _import(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.store import import_bundle
 
-    r = import_bundle(_store(args), args.bundle, replace=args.replace)
+    store = _store(args)
+    r = import_bundle(store, args.bundle, replace=args.replace)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -281,8 +319,47 @@ def _stamp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import UsageError
+    from mapkeeper.fsutil import atomic_write_text, check_output_path, make_parent_folders
+    from mapkeeper.report.build import from_bundle, from_store
+    from mapkeeper.schema import load_spec
+    from mapkeeper.store import MapStore
+
+    if args.output is None and not args.json:
+        raise UsageError("maps report: give -o FILE.html (the page) and/or --json (the data)")
+    if args.from_bundle is not None and args.maps_dir is not None:
+        raise UsageError("maps report: --from-bundle reads a bundle, --maps-dir a folder: give one of them")
+    if args.output is not None:
+        check_output_path(args.output, make_parents=True)  # before the slow work
+    path = spec_path(args)
+    assert path is not None
+    loaded = load_spec(path)
+    robot, page = loaded.spec.robot.name, args.output is not None
+    if args.from_bundle is not None:
+        like = MapStore.from_spec(loaded, navigation_active=None)
+        made = from_bundle(args.from_bundle, like, robot=robot, page=page)
+    else:
+        made = from_store(_store(args), robot=robot, page=page)
+    if args.output is not None and made.html is not None:
+        make_parent_folders(args.output)
+        atomic_write_text(args.output, made.html)
+    r = made.report
+    if args.json:
+        emit_json(r.to_json())
+    else:
+        printer.line(
+            f"wrote {args.output} ({_mb(len(made.html or ''))}): {len(r.versions)} version(s), "
+            f"{len(r.quarantine)} refused save(s), store {'ok' if r.state.verify_ok else 'NOT ok'}"
+        )
+    for piece in r.stale:
+        printer.warn(f"{piece.name} was made for {piece.identity or 'no recorded map'}, not for the kept map")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp`."""
+    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp|report`."""
     group = sub.add_parser("maps", help="the map store: kept graph, history, restore, backup")
     verbs = group.add_subparsers(dest="verb", metavar="VERB")
 
@@ -292,7 +369,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         p.add_argument("--maps-dir", type=Path, help="the store's folder (default: maps.directory of the spec)")
         if json_:
             add_json(p)
-        p.set_defaults(handler=handler)
+        p.set_defaults(handler=_os_errors_as_store_errors(name, handler))
         return p
 
     verb("list", "the history as a table: stamp, why, sizes, growth, identity, verified", _list)
@@ -322,3 +399,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p = verb("stamp", "mark a keepout mask / home pose as made for the kept map (or --check it)", _stamp, json_=False)
     p.add_argument("files", type=Path, nargs="+", help="keepout mask YAML, home pose JSON, ...")
     p.add_argument("--check", action="store_true", help="only check; exit 1 when a file was made for another map")
+    p = verb("report", "the map history as one self-contained HTML page (pictures, plot, quarantine)", _report)
+    p.add_argument("-o", "--output", type=Path, help="the page to write (FILE.html)")
+    p.add_argument(
+        "--from-bundle",
+        type=Path,
+        metavar="FILE.tar",
+        help="read a backup bundle (checked as `maps import` checks it) instead of the maps folder; nothing restored",
+    )

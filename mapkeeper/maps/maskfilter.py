@@ -93,16 +93,28 @@ def _axis(map_axis: tuple[int, float, float], mask_axis: tuple[int, float, float
     return _Axis(sampled, inside, per_mask_cell, overlap)
 
 
-def _index(v: np.ndarray) -> slice | np.ndarray:
-    """``v`` as a slice when it is consecutive (the common same-lattice case: no fancy indexing)."""
-    if v.size and int(v[-1]) - int(v[0]) == v.size - 1 and bool(np.all(np.diff(v) == 1)):
-        return slice(int(v[0]), int(v[-1]) + 1)
-    return v
+def _gather(data: np.ndarray, idx: np.ndarray, axis: int) -> np.ndarray:
+    """``np.take(data, idx, axis)`` for a non-decreasing ``idx``, fast in the usual cases.
+
+    Consecutive indices (the map's own lattice) are a slice; indices that step by 0 or 1 (a mask
+    coarser than the map) are one ``np.repeat`` of a slice; anything else is ``np.take``.
+    """
+    first, last = int(idx[0]), int(idx[-1])
+    part = data[first : last + 1] if axis == 0 else data[:, first : last + 1]
+    if last - first == idx.size - 1:
+        return part
+    steps = np.diff(idx)
+    if bool(np.all(steps <= 1)):
+        return np.repeat(part, np.bincount(idx - first, minlength=last - first + 1), axis=axis)
+    return np.take(data, idx, axis=axis)
 
 
 @dataclass(frozen=True, eq=False)
 class AppliedMask:
-    """The mask value KeepoutFilter applies to each map cell (grid order, row 0 = bottom)."""
+    """The mask value KeepoutFilter applies to each map cell (grid order, row 0 = bottom).
+
+    ``values`` is read-only: for a mask on the map's own lattice it may be the mask's array itself.
+    """
 
     values: np.ndarray  # int8 (map height, width): mask value -1..100, or OUTSIDE
     cols: _Axis
@@ -121,14 +133,15 @@ def apply_mask(mask: OccupancyMap, m: OccupancyMap) -> AppliedMask:
     """Sample ``mask`` at every cell centre of ``m`` exactly as KeepoutFilter does (see the module)."""
     cols = _axis((m.width, m.origin[0], m.resolution), (mask.width, mask.origin[0], mask.resolution))
     rows = _axis((m.height, m.origin[1], m.resolution), (mask.height, mask.origin[1], mask.resolution))
-    values = np.full(m.data.shape, OUTSIDE, dtype=np.int8)
     rc = np.flatnonzero(rows.sampled >= 0)  # a consecutive run: the window and the image are intervals
     cc = np.flatnonzero(cols.sampled >= 0)
-    if rc.size and cc.size:
-        src_r, src_c = _index(rows.sampled[rc]), _index(cols.sampled[cc])
-        part = mask.data[src_r] if isinstance(src_r, slice) else mask.data[src_r, :]
-        part = part[:, src_c]
-        values[rc[0] : rc[-1] + 1, cc[0] : cc[-1] + 1] = part
+    if rc.size == m.height and cc.size == m.width:  # the mask covers the whole map: no fill needed
+        values = np.ascontiguousarray(_gather(_gather(mask.data, rows.sampled, 0), cols.sampled, 1))
+    else:
+        values = np.full(m.data.shape, OUTSIDE, dtype=np.int8)
+        if rc.size and cc.size:
+            part = _gather(_gather(mask.data, rows.sampled[rc], 0), cols.sampled[cc], 1)
+            values[rc[0] : rc[-1] + 1, cc[0] : cc[-1] + 1] = part
     return AppliedMask(values, cols, rows)
 
 
@@ -160,6 +173,7 @@ class MaskCheck:
 
     problems: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    lattice: list[str] = field(default_factory=list)  # how the lattice differs, for callers that require it
     facts: list[str] = field(default_factory=list)
     doc: dict[str, Any] = field(default_factory=dict)
 
@@ -228,6 +242,67 @@ def _missing_sides(applied: AppliedMask) -> str:
     return ", ".join(parts)
 
 
+_WINDOW_WHY = (
+    " (their centres are inside the mask, but the filter's loop starts at the map cell holding the "
+    "centre of the mask's first cell: keepout_filter.cpp:249-252)"
+)
+_UNKNOWN_WHY = (
+    " (the filter skips NO_INFORMATION: keepout_filter.cpp:315; a warning, not a problem: hand-drawn "
+    "masks have such cells on the anti-aliased edges of their zones)"
+)
+
+
+def _orientation(out: MaskCheck, mask: OccupancyMap, m: OccupancyMap, coverage: str) -> None:
+    """Yaw (a problem when mask and map differ) and lattice (a recommendation) into ``out``."""
+    if mask.origin[2] != m.origin[2]:
+        out.problems.append(
+            f"mask origin yaw {mask.origin[2]:g} differs from the map's {m.origin[2]:g}: Nav2 reads neither yaw "
+            "(costmap_2d.cpp:71-72), so the mask is not turned the way its YAML says"
+        )
+    elif m.origin[2] != 0.0:
+        out.warnings.append(f"origin yaw {m.origin[2]:g} (mask and map): Nav2 ignores it for both")
+    out.lattice = lattice_differences(mask, m)
+    for text in out.lattice:
+        out.warnings.append(
+            f"{text}: Nav2 samples the mask at each map cell's centre ({coverage}); "
+            "a mask on the map's own lattice is recommended (keepout make / fit write one)"
+        )
+
+
+def _free_cells(out: MaskCheck, applied: AppliedMask, m: OccupancyMap) -> dict[str, Any]:
+    """What the mask does to the map's free cells: counts (a fact), the unconstrained ones (problems)."""
+    values = applied.values
+    free = np.asarray(m.data == 0)
+    outside = free & (values == OUTSIDE)
+    outside_img = outside & ~(applied.rows.inside[:, None] & applied.cols.inside[None, :])
+    sides = _missing_sides(applied)
+    groups = (
+        ("outside", "outside the mask", outside_img, "", f"; the mask misses {sides} of the map" if sides else ""),
+        ("skipped_by_window", "skipped by KeepoutFilter's window", outside & ~outside_img, _WINDOW_WHY, ""),
+        ("under_unknown", "under unknown mask cells", free & (values == -1), _UNKNOWN_WHY, ""),
+    )
+    loose: dict[str, Any] = {}
+    for key, name, cells, why, extra in groups:
+        count = int(np.count_nonzero(cells))
+        box = _box(cells, m)
+        loose[key] = {"cells": count, "extent": box}
+        if count:
+            bucket = out.warnings if key == "under_unknown" else out.problems
+            bucket.append(f"{count} free map cells are {name}{_where(box)}: Nav2 leaves them unconstrained{why}{extra}")
+    counts = {
+        "total": int(np.count_nonzero(free)),
+        "keepout": int(np.count_nonzero(free & (values == KEEPOUT))),
+        "cost": int(np.count_nonzero(free & (values > 0) & (values < KEEPOUT))),
+        "allowed": int(np.count_nonzero(free & (values == 0))),
+        "unconstrained": sum(int(v["cells"]) for v in loose.values()),
+    }
+    out.facts.append(
+        f"free map cells {counts['total']}: keepout {counts['keepout']}, cost {counts['cost']}, "
+        f"allowed {counts['allowed']}, unconstrained {counts['unconstrained']}"
+    )
+    return {"free_map_cells": counts, "unconstrained": loose}
+
+
 def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
     """Check ``mask`` on map ``m`` as KeepoutFilter applies it.
 
@@ -239,75 +314,19 @@ def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
     """
     out = MaskCheck()
     applied = apply_mask(mask, m)
-    values = applied.values
-    free = np.asarray(m.data == 0)
     coverage, hist = _coverage(applied)
+    out.facts.append(f"as Nav2 applies it: {coverage}")
+    _orientation(out, mask, m, coverage)
+    free_doc = _free_cells(out, applied, m)
     unused = _unsampled(applied)
     unsampled = int(np.count_nonzero(unused)) if unused is not None else 0
     unsampled_keepout = int(np.count_nonzero(unused & (mask.data == KEEPOUT))) if unused is not None else 0
-    out.facts.append(f"as Nav2 applies it: {coverage}")
-
-    if mask.origin[2] != m.origin[2]:
-        out.problems.append(
-            f"mask origin yaw {mask.origin[2]:g} differs from the map's {m.origin[2]:g}: Nav2 reads neither yaw "
-            "(costmap_2d.cpp:71-72), so the mask is not turned the way its YAML says"
-        )
-    elif m.origin[2] != 0.0:
-        out.warnings.append(f"origin yaw {m.origin[2]:g} (mask and map): Nav2 ignores it for both")
-    for text in lattice_differences(mask, m):
-        out.warnings.append(
-            f"{text}: Nav2 samples the mask at each map cell's centre ({coverage}); "
-            "a mask on the map's own lattice is recommended (keepout make / fit write one)"
-        )
-
-    keep_free = int(np.count_nonzero(free & (values == KEEPOUT)))
-    cost_free = int(np.count_nonzero(free & (values > 0) & (values < KEEPOUT)))
-    allowed_free = int(np.count_nonzero(free & (values == 0)))
-    outside_img = free & (values == OUTSIDE) & ~(applied.rows.inside[:, None] & applied.cols.inside[None, :])
-    skipped = free & (values == OUTSIDE) & ~outside_img
-    under_unknown = free & (values == -1)
-    n_free = int(np.count_nonzero(free))
-    groups = [
-        ("outside", "outside the mask", outside_img, ""),
-        (
-            "skipped_by_window",
-            "skipped by KeepoutFilter's window",
-            skipped,
-            " (their centres are inside the mask, but the filter's loop starts at the map cell holding the "
-            "centre of the mask's first cell: keepout_filter.cpp:249-252)",
-        ),
-        (
-            "under_unknown",
-            "under unknown mask cells",
-            under_unknown,
-            " (the filter skips NO_INFORMATION: keepout_filter.cpp:315; a warning, not a problem: hand-drawn "
-            "masks have such cells on the anti-aliased edges of their zones)",
-        ),
-    ]
-    loose: dict[str, Any] = {}
-    for key, name, cells, why in groups:
-        count = int(np.count_nonzero(cells))
-        box = _box(cells, m)
-        loose[key] = {"cells": count, "extent": box}
-        if count:
-            extra = ""
-            if cells is outside_img:
-                sides = _missing_sides(applied)
-                extra = f"; the mask misses {sides} of the map" if sides else ""
-            bucket = out.warnings if key == "under_unknown" else out.problems
-            bucket.append(f"{count} free map cells are {name}{_where(box)}: Nav2 leaves them unconstrained{why}{extra}")
-    unconstrained = sum(int(v["cells"]) for v in loose.values())
-    out.facts.append(
-        f"free map cells {n_free}: keepout {keep_free}, cost {cost_free}, allowed {allowed_free}, "
-        f"unconstrained {unconstrained}"
-    )
-
     if unsampled_keepout:
         out.warnings.append(
             f"{unsampled_keepout} keepout mask cells over the map are sampled by no map cell "
             "(the mask is finer than the map): Nav2 ignores them"
         )
-    made_free = int(np.count_nonzero((m.data == -1) & (values == 0)))
+    made_free = int(np.count_nonzero((m.data == -1) & (applied.values == 0)))
     if made_free:
         out.warnings.append(
             f"{made_free} unknown map cells lie under allowed mask cells: KeepoutFilter writes them as free "
@@ -317,14 +336,7 @@ def check_applied(mask: OccupancyMap, m: OccupancyMap) -> MaskCheck:
         "map_cells_per_mask_cell": hist,
         "unsampled_mask_cells": unsampled,
         "unsampled_keepout_cells": unsampled_keepout,
-        "free_map_cells": {
-            "total": n_free,
-            "keepout": keep_free,
-            "cost": cost_free,
-            "allowed": allowed_free,
-            "unconstrained": unconstrained,
-        },
-        "unconstrained": loose,
+        **free_doc,
         "unknown_made_free": made_free,
         "same_lattice": not lattice_differences(mask, m),
     }
