@@ -24,6 +24,7 @@ from mapkeeper.schema import load_spec
 from tests.helpers import REPO, run_cli
 from tests.render.test_launch import _LaunchDescription, _Node
 from tests.schema.patching import patched_spec_text
+from tests.store.storekit import ORIGINAL, make_store, write_first_map, write_image
 
 SEED = REPO / "specs" / "rosorin.yaml"
 PLAYBOOKS = REPO / "playbooks"
@@ -163,14 +164,24 @@ def test_launch_opens_is_what_the_rendered_launch_files_open(
     spec.write_text(patched_spec_text(patch), encoding="utf-8")
     files = render(load_spec(spec))
     doc = _resolved(files)
-    # everything a launch file may look for in the maps folder is there, so every optional node starts
-    for name in ("room_live_keepout.yaml", "last_pose.json", "home_pose.json"):
+    # everything a launch file may look for in the maps folder is there, so every optional node starts: the
+    # pose files, and a keepout mask the store stamped with the kept map's identity (nav.launch.py serves no other)
+    for name in ("last_pose.json", "home_pose.json"):
         (maps / name).write_text('{"x": 0, "y": 0, "yaw": 0}\n', encoding="utf-8")
-    opened: set[str] = set()
+    write_first_map(maps)
+    store = make_store(maps)
+    assert store.install_first(ORIGINAL)
+    write_image(maps / "room_live_keepout")
+    store.stamp_identity(maps / "room_live_keepout.yaml")
+    opened_by: dict[str, set[str]] = {}
     for rel in files:
         if rel.startswith("launch/"):
-            opened |= _opened(files[rel], doc["on_robot"]["share_dir"], monkeypatch)
+            opened_by[rel] = _opened(files[rel], doc["on_robot"]["share_dir"], monkeypatch)
     # files in the maps folder are looked for first (os.path.exists / try); everything else must exist
-    required = {p for p in opened if not p.startswith(str(maps) + "/")}
+    required = {p for opened in opened_by.values() for p in opened if not p.startswith(str(maps) + "/")}
     assert required == set(doc["launch_opens"])
     assert all(p.startswith("/") for p in doc["launch_opens"])
+    # and per launch file (launch_files), each named by its absolute path in the package folder
+    assert {rel: set(f["opens"]) for rel, f in doc["launch_files"].items()} == opened_by
+    package = doc["on_robot"]["package_dir"]
+    assert {rel: f["path"] for rel, f in doc["launch_files"].items()} == {rel: f"{package}/{rel}" for rel in opened_by}
