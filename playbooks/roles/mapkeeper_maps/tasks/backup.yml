@@ -68,6 +68,22 @@
         fail_msg: "{{ inventory_hostname }}: the fetched bundle's sha256 differs from the robot's"
         quiet: true
 
+    - name: Record the checksum and what the bundle holds
+      ansible.builtin.copy:
+        dest: "{{ mapkeeper_maps_backup_local }}/{{ item.name }}"
+        content: "{{ item.content }}"
+        mode: "0644"
+      loop:
+        - name: SHA256SUMS
+          content: "{{ mapkeeper_maps_backup_local_stat.stat.checksum }}  maps.tar\n"
+        - name: export.json
+          content: >-
+            {{ mapkeeper_maps_backup_export.stdout | from_json
+               | combine({'robot': inventory_hostname, 'spec': mapkeeper_robot.name}) | to_nice_json }}
+      loop_control:
+        label: "{{ item.name }}"
+      delegate_to: localhost
+
     - name: Write the bundle's report next to it (read without restoring, checked as maps import checks it)
       ansible.builtin.command:
         argv:
@@ -87,22 +103,6 @@
         PYTHONDONTWRITEBYTECODE: "1"
       delegate_to: localhost
       changed_when: true  # a new file in the new dated folder
-
-    - name: Record the checksum and what the bundle holds
-      ansible.builtin.copy:
-        dest: "{{ mapkeeper_maps_backup_local }}/{{ item.name }}"
-        content: "{{ item.content }}"
-        mode: "0644"
-      loop:
-        - name: SHA256SUMS
-          content: "{{ mapkeeper_maps_backup_local_stat.stat.checksum }}  maps.tar\n"
-        - name: export.json
-          content: >-
-            {{ mapkeeper_maps_backup_export.stdout | from_json
-               | combine({'robot': inventory_hostname, 'spec': mapkeeper_robot.name}) | to_nice_json }}
-      loop_control:
-        label: "{{ item.name }}"
-      delegate_to: localhost
 
   always:
     - name: Remove the bundle from the robot
