@@ -106,9 +106,10 @@ def tree() -> Iterator[Tree]:
     work = Path(tempfile.mkdtemp(prefix="mapkeeper-quickstart-", dir=shm if shm.is_dir() else None))
     root, _ = robotlab.ensure_rootfs(work / "root")
     try:
-        ignore = shutil.ignore_patterns(
-            ".git", ".venv*", "__pycache__", ".mypy_cache", ".ruff_cache", ".pytest_cache", "out", "build", "*.egg-info"
-        )
+        ignore = shutil.ignore_patterns(  # what .gitignore names: a clean clone has none of it
+            ".git", ".venv*", "__pycache__", ".mypy_cache", ".ruff_cache", ".pytest_cache", "out", "build", "dist",
+            "*.egg-info", ".cache",
+        )  # fmt: skip
         shutil.copytree(REPO, root / SRC.lstrip("/"), ignore=ignore)
         t = Tree(root)
         purge = t.run(f"dpkg --purge {' '.join(VENV_PACKAGES)}")
@@ -154,7 +155,7 @@ def test_the_quick_start_on_debian_12_without_python3_venv(tree: Tree) -> None:
     # pip's own "WARNING: Retrying ..." is the network's, not the set-up's
     noise = [ln for ln in setup.splitlines()[:-1] if not ln.startswith("dev.sh: ") and "Retrying" not in ln]
     assert noise == [], "setting up prints only its own step lines (no setuptools or pip warnings)"
-    assert "rendered 12 files for robot rosorin" in demo.stdout
+    assert "rendered 13 files for robot rosorin" in demo.stdout
     assert (tree.root / SRC.lstrip("/") / "out/rosorin/config/slam.yaml").is_file()
 
     again = tree.run("bash scripts/dev.sh demo")
