@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import os
 import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -141,6 +142,8 @@ class StoreState:
     total_bytes: int | None
     lock_holder: str | None
     lock_note: str
+    supervisor: str | None
+    """The supervisor that holds the maps folder for its life (pid, user, command, since), None when none runs."""
     bundle: dict[str, Any] | None
     legacy_files: list[str]
 
@@ -325,6 +328,27 @@ def _lock(store: MapStore) -> tuple[str | None, str]:
     return None, "free: no writer holds the store now"
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def _supervisor(store: MapStore) -> str | None:
+    """The supervisor holding the maps folder, as it recorded itself, when that process still runs.
+
+    Read only: the record is cleared at a clean stop, and a killed supervisor's record names a pid that
+    is gone. Probing the lock itself would take it for an instant, and a supervisor starting then
+    would exit, so the report never does.
+    """
+    holder = store.supervisor_holder()
+    return holder.describe() if holder is not None and _alive(holder.pid) else None
+
+
 def _where(
     store: MapStore, bundle: BundleIndex | None, verified: list[Problem] | None
 ) -> tuple[list[Problem], dict[str, Any]]:
@@ -340,6 +364,7 @@ def _where(
             "total_bytes": usage.total,
             "lock_holder": holder,
             "lock_note": lock_note,
+            "supervisor": _supervisor(store),
             "bundle": None,
             "legacy_files": [p.name for p in store.legacy_files()],
         }
@@ -352,6 +377,7 @@ def _where(
         "total_bytes": None,
         "lock_holder": None,
         "lock_note": "not known: read from a backup bundle (the robot's lock is not in it)",
+        "supervisor": None,
         "bundle": {
             "path": str(bundle.path),
             "created": bundle.created,

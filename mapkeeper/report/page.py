@@ -14,7 +14,7 @@ import hashlib
 from collections.abc import Callable, Iterable
 from html import escape
 
-from mapkeeper.report.data import Piece, QuarantineEntry, Report, VersionEntry
+from mapkeeper.report.data import Piece, QuarantineEntry, Report, StoreState, VersionEntry
 from mapkeeper.report.pictures import Picture
 from mapkeeper.report.plot import graph_plot
 
@@ -135,6 +135,12 @@ def _thumb(pic: Picture | None, alt: str, missing: str) -> str:
     )
 
 
+def _supervisor_line(s: StoreState) -> str:
+    if s.source == "bundle":
+        return "not known (a bundle)"
+    return "running" if s.supervisor else "none running"
+
+
 def _state(report: Report) -> str:
     s = report.state
     verify = (
@@ -147,6 +153,7 @@ def _state(report: Report) -> str:
         ("verify", verify, escape(s.verify_how)),
         ("free disk", escape(disk), escape(disk_note)),
         ("store lock", escape(s.lock_holder or "free"), escape(s.lock_note)),
+        ("supervisor", escape(_supervisor_line(s)), escape(s.supervisor or "")),
         ("history", f"{len(report.versions)} version(s)", f"{len(report.quarantine)} refused save(s) in quarantine"),
     ]
     out = ['<section id="state"><div class="cards">']

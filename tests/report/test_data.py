@@ -3,6 +3,7 @@ stale pieces, the store's own state."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -104,3 +105,46 @@ def test_json_document_holds_the_same_data_without_pictures(history: History, tm
     assert "path" not in doc["versions"][0] and "path" not in doc["quarantine"][0]
     assert doc["state"]["source"] == "store" and doc["state"]["robot"] == "rosorin"
     assert doc["growth_guard"]["bytes_per_metre"] == 262_144
+
+
+CLAIM = """
+import sys
+from pathlib import Path
+from tests.store.storekit import make_store
+store = make_store(Path(sys.argv[1]))
+store.claim_supervisor("mapkeeper supervise --spec robot.yaml")
+print("claimed", flush=True)
+sys.stdin.readline()
+"""
+
+
+def test_the_store_state_names_the_running_supervisor_only_while_it_runs(history: History) -> None:
+    assert collect(history.store, robot="rosorin").state.supervisor is None
+    sup = subprocess.Popen(
+        [sys.executable, "-c", CLAIM, str(history.store.root)],
+        cwd=REPO,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert sup.stdout is not None and sup.stdout.readline().strip() == "claimed"
+        state = collect(history.store, robot="rosorin").state
+        assert state.supervisor is not None and state.supervisor.startswith(f"pid {sup.pid} (user ")
+        assert "command 'mapkeeper supervise --spec robot.yaml'" in state.supervisor
+    finally:
+        sup.communicate("\n", timeout=30)
+    assert collect(history.store, robot="rosorin").state.supervisor is None
+    # a killed supervisor leaves its record behind: its pid is gone, so nobody is named
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], check=True, capture_output=True, text=True
+    )
+    record = {
+        "pid": int(dead.stdout),
+        "user": "robot",
+        "command": "mapkeeper supervise",
+        "since": "2026-01-01T00:00:00Z",
+    }
+    history.store.folder.supervisor_lock_file.write_text(json.dumps(record), encoding="utf-8")
+    assert history.store.supervisor_holder() is not None
+    assert collect(history.store, robot="rosorin").state.supervisor is None
