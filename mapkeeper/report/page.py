@@ -32,10 +32,10 @@ h2 { font-size: 19px; margin: 32px 0 12px; padding-bottom: 6px; border-bottom: 2
 h3 { font-size: 16px; margin: 0 0 6px; }
 .sub { color: var(--muted); margin: 0 0 18px; }
 code, .mono { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 13px; }
-.cards { display: grid; grid-template-columns: repeat(auto-fit, minmax(200px, 1fr)); gap: 12px; }
+.cards { display: grid; grid-template-columns: repeat(auto-fit, minmax(165px, 1fr)); gap: 12px; }
 .card { background: var(--card); border: 1px solid var(--line); border-radius: 8px; padding: 12px 14px; }
 .card .k { color: var(--muted); font-size: 12px; text-transform: uppercase; letter-spacing: .04em; }
-.card .v { font-size: 16px; font-weight: 600; overflow-wrap: anywhere; }
+.card .v { font-size: 15px; font-weight: 600; overflow-wrap: anywhere; }
 .card .n { color: var(--muted); font-size: 13px; overflow-wrap: anywhere; }
 .ok { color: var(--ok); } .bad { color: var(--bad); } .warn { color: var(--warn); }
 .badge { display: inline-block; border-radius: 999px; padding: 1px 9px; font-size: 12px; font-weight: 600;
