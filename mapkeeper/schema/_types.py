@@ -38,6 +38,7 @@ __all__ = [
     "WatchdogSeconds",
     "has_control",
     "refuse_control",
+    "shown",
 ]
 
 _SAFE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
@@ -66,6 +67,12 @@ def refuse_control(v: str) -> str:
 def has_control(v: str) -> bool:
     """Whether ``v`` holds a character :func:`refuse_control` refuses (for messages that quote input)."""
     return _CONTROL.search(v) is not None
+
+
+def shown(v: str) -> str:
+    """``v`` as a message quotes a name from the input: as is, or as its repr when it holds a control
+    character, so that the message stays one line and cannot move a terminal's cursor."""
+    return repr(v) if has_control(v) else v
 
 
 def _whole(pattern: re.Pattern[str], v: str) -> bool:

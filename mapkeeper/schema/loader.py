@@ -18,7 +18,7 @@ import yaml
 from pydantic import ValidationError
 
 from mapkeeper.errors import ErrorItem, SpecError
-from mapkeeper.schema._types import has_control
+from mapkeeper.schema._types import shown
 from mapkeeper.schema.models import RobotSpec
 from mapkeeper.schema.resolve import resolve_slam
 
@@ -161,10 +161,19 @@ def compose_node(text: str, path: Path, *, ros_params: bool = False) -> yaml.Nod
     """
     try:
         node: yaml.Node | None = yaml.compose(text, Loader=_COMPOSER)
+    except yaml.reader.ReaderError as exc:  # its text is two lines and has no line number: say it in one
+        at = exc.position
+        code = exc.character if isinstance(exc.character, int) else ord(exc.character)
+        raise SpecError(
+            f"not valid YAML: {exc.reason}: U+{code:04X} at column {at - text.rfind(chr(10), 0, at)} (where a text "
+            'needs one, write it as an escape in double quotes, e.g. "\\x01")',
+            path=path,
+            line=text.count("\n", 0, at) + 1,
+        ) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
-        problem = getattr(exc, "problem", None) or str(exc)
+        problem = " ".join(str(getattr(exc, "problem", None) or exc).split())  # one line, whatever the error
         raise SpecError(f"not valid YAML: {problem}", path=path, line=line) from None
     except RecursionError:
         raise SpecError(f"not valid YAML: nested deeper than {MAX_DEPTH} levels", path=path) from None
@@ -301,7 +310,7 @@ def _line_for(lines: dict[Loc, int], loc: Loc) -> int | None:
 
 def _dotted(loc: Loc) -> str:
     # a key holding a control character is quoted, so that the message stays one line
-    return ".".join(repr(p) if isinstance(p, str) and has_control(p) else str(p) for p in loc)
+    return ".".join(shown(p) if isinstance(p, str) else str(p) for p in loc)
 
 
 def _clean_loc(loc: tuple[Any, ...]) -> Loc:

@@ -34,9 +34,11 @@ from pathlib import Path
 from typing import Any
 
 from mapkeeper.errors import ErrorItem, SpecError
+from mapkeeper.schema._types import shown
 from mapkeeper.schema.rosparams import (
     PARAMS_KEY,
     RosValue,
+    rcl_scalar,
     read_param_file,
     resolve_node,
     validate_node_fqn,
@@ -57,6 +59,7 @@ DEFAULT_NODE = "/slam_toolbox"
 
 _KEY_LINE = re.compile(r"^\s*(?P<name>[A-Za-z_][A-Za-z0-9_.]*)\s*:(?P<rest>.*)$")
 _ROBOT_PREFIX = re.compile(r"^[A-Za-z0-9_.-]+:\s*")
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # what strtod reads whole
 
 # rclcpp declares use_sim_time on every node (rclcpp/src/rclcpp/time_source.cpp 247-252); it is no
 # slam_toolbox parameter, and mapkeeper's launch files run the robot on its own clock.
@@ -224,8 +227,13 @@ def _type_error(p: Param, v: RosValue) -> str | None:
         hint = f" (write {v.value}.0)"
     elif want == "double_array" and v.kind == "integer_array":
         hint = " (write every number with a decimal point, e.g. [0.0, 0.0, 0.0])"
-    elif v.kind == "string" and want in ("double", "integer") and re.fullmatch(r"[+-]?[0-9.eE+-]+", v.value):
-        hint = " (the number is out of range: strtoll/strtod set ERANGE and rcl keeps it as a string, parse.c:137-201)"
+    elif v.kind == "string" and want in ("double", "integer"):
+        if rcl_scalar(v.value, quoted=False)[0] in ("integer", "double"):
+            hint = " (it is quoted: rcl reads a quoted scalar as a string, parse.c:138-139, 159-160)"
+        elif _DECIMAL.fullmatch(v.value):
+            hint = (
+                " (the number is out of range: strtoll/strtod set ERANGE and rcl keeps it as a string, parse.c:137-201)"
+            )
     elif v.kind == "string" and want == "bool":
         hint = " (rcl reads true/false, yes/no, on/off, y/n unquoted as bools, parse.c:90-135)"
     return f"declared as {want.replace('_', ' ')}, but rcl reads {v.describe()} from the file{hint}: {_TYPE_WHY}"
@@ -244,7 +252,7 @@ class _Importer:
         return _reason(self.comments.get(v.line, ""), self.stock_comments.get(name, ""))
 
     def error(self, name: str, v: RosValue | None, message: str) -> None:
-        self.r.errors.append({"line": v.line if v else None, "field": name, "message": message})
+        self.r.errors.append({"line": v.line if v else None, "field": shown(name), "message": message})
 
     def drop(self, name: str, v: RosValue, message: str) -> None:
         self.r.dropped.append({"name": name, "line": v.line, "value": v.value, "message": message})
@@ -481,8 +489,8 @@ def import_slam_yaml(
         result.notes.append(
             {
                 "line": later.line,
-                "message": f"{name} is also set at line {earlier.line} ({earlier.value!r}); rclcpp applies the later "
-                f"block's {later.value!r} (resolve_parameter_overrides.cpp:55-61)",
+                "message": f"{shown(name)} is also set at line {earlier.line} ({earlier.value!r}); rclcpp applies the "
+                f"later block's {later.value!r} (resolve_parameter_overrides.cpp:55-61)",
             }
         )
     imp = _Importer(result, table(version), _comments(text), src.name)

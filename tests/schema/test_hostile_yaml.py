@@ -142,7 +142,8 @@ def test_yaml_that_is_no_plain_data_is_refused_with_file_line_and_field(
     assert not out.exists()
 
 
-def test_validate_refuses_a_fifo_a_folder_and_a_device_without_waiting(tmp_path: Path) -> None:
+@pytest.mark.parametrize("command", ["validate", "import"])  # import reads through the same read_text_file
+def test_validate_refuses_a_fifo_a_folder_and_a_device_without_waiting(command: str, tmp_path: Path) -> None:
     fifo = tmp_path / "robot.yaml"
     os.mkfifo(fifo)
     for target, kind in (
@@ -150,7 +151,7 @@ def test_validate_refuses_a_fifo_a_folder_and_a_device_without_waiting(tmp_path:
         (tmp_path, "a directory"),
         (Path("/dev/zero"), "a character device"),
     ):
-        r = run_cli("validate", target, timeout=20)
+        r = run_cli(command, target, timeout=20)
         assert r.code == 2, r.err
         assert f"{target}: is {kind}, not a regular file" in r.err
         assert "Traceback" not in r.err
@@ -253,3 +254,20 @@ def test_a_name_too_long_for_a_file_or_unit_is_refused_before_anything_is_writte
     assert r.code == 2, r.err
     assert f": {field}: 300 characters: names become file names" in r.err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("raw", "code"), [("\x00", "U+0000"), ("\x1b", "U+001B"), ("\x7f", "U+007F")])
+def test_a_raw_control_character_in_the_file_is_one_line_with_line_and_column(
+    raw: str, code: str, tmp_path: Path
+) -> None:
+    """PyYAML's reader error is two lines (`in "<unicode string>", position 294`) without a line number."""
+    spec = tmp_path / "robot.yaml"
+    spec.write_text(_spec_text("  host: rosorin-wifi\n", f"  host: rosorin{raw}wifi\n"), encoding="utf-8")
+    for args in (("validate", spec), ("render", spec, "--out", tmp_path / "out")):
+        r = run_cli(*args)
+        assert r.code == 2, r.err
+        assert r.err == (
+            f"error: {spec}:{_line('  host:')}: not valid YAML: control characters are not allowed: {code} at "
+            'column 16 (where a text needs one, write it as an escape in double quotes, e.g. "\\x01")\n'
+        )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["robot.yaml"]
