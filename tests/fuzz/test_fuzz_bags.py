@@ -39,6 +39,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from mapkeeper.cli import main
+from tests.fuzz.forked import print_cases
 from tests.helpers import SHARED
 
 pytestmark = pytest.mark.fuzz
@@ -99,11 +100,7 @@ def real_bytes() -> dict[str, bytes]:
 def _report_cases(request: pytest.FixtureRequest) -> Iterator[None]:
     """Print how many cases ran (past pytest's capture, so it shows in every run)."""
     yield
-    total = sum(TRIED.values())
-    text = f"bag fuzz: {total} cases tried ({', '.join(f'{k} {v}' for k, v in sorted(TRIED.items()))})"
-    capture = request.config.pluginmanager.getplugin("capturemanager")
-    with capture.global_and_fixture_disabled() if capture is not None else contextlib.nullcontext():
-        print(f"\n{text}")
+    print_cases(request, "bag fuzz", TRIED)
 
 
 class CaseHang(BaseException):

@@ -14,28 +14,22 @@ MAPKEEPER_FUZZ_EXAMPLES raises the count for a deeper local run.
 from __future__ import annotations
 
 import contextlib
-import io
 import os
-import pickle
-import resource
-import select
-import signal
 import struct
 import tempfile
-import traceback
 import zlib
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from tests.fuzz.forked import in_child, run_cli_here
+
 pytestmark = pytest.mark.fuzz
 
 FUZZ_EXAMPLES = int(os.environ.get("MAPKEEPER_FUZZ_EXAMPLES", "100"))
 CASE_DEADLINE_S = 20.0
-ADDRESS_SPACE_EXTRA = 3 << 30  # a case may map 3 GiB beyond what the test process already has
 FUZZ = settings(
     max_examples=FUZZ_EXAMPLES,
     deadline=None,  # the fork below enforces its own, and kills a hang
@@ -45,24 +39,6 @@ FUZZ = settings(
 )
 
 # --- running one case --------------------------------------------------------------------------
-
-
-def _run_cli(args: list[str]) -> tuple[int, str, str]:
-    from mapkeeper.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(args)
-        except SystemExit as exc:  # argparse
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
-
-
-def _limit_memory() -> None:
-    pages = int(Path("/proc/self/statm").read_text().split()[0])
-    limit = pages * resource.getpagesize() + ADDRESS_SPACE_EXTRA
-    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
 def _warm_up() -> None:
@@ -85,46 +61,9 @@ def _warm_up() -> None:
     del PIL, scipy, yaml, mapkeeper
 
 
-def in_child(fn: Callable[[], object]) -> object:
-    """Run ``fn`` in a forked child with a deadline and a memory limit; its result, or fail with why."""
-    _warm_up()
-    read_fd, write_fd = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: never returns into pytest
-        os.close(read_fd)
-        try:
-            _limit_memory()
-            payload = pickle.dumps(("ok", fn()))
-        except BaseException:
-            payload = pickle.dumps(("raised", traceback.format_exc()))
-        with os.fdopen(write_fd, "wb") as f:
-            f.write(payload)
-        os._exit(0)
-    os.close(write_fd)
-    chunks: list[bytes] = []
-    with os.fdopen(read_fd, "rb") as f:
-        while True:
-            ready, _, _ = select.select([f], [], [], CASE_DEADLINE_S)
-            if not ready:
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-                pytest.fail(f"case still running after {CASE_DEADLINE_S} s (a hang)")
-            chunk = os.read(f.fileno(), 1 << 16)
-            if not chunk:
-                break
-            chunks.append(chunk)
-    _, status = os.waitpid(pid, 0)
-    if not chunks:
-        pytest.fail(f"the case died without a result (wait status {status})")
-    kind, value = pickle.loads(b"".join(chunks))
-    if kind == "raised":
-        pytest.fail(f"uncaught exception (a traceback at the CLI):\n{value}")
-    return value
-
-
 def run_case(yaml_text: str | bytes, image_name: str, image: bytes) -> None:
     """One case in a child; the exit codes become hypothesis events (--hypothesis-show-statistics)."""
-    results = in_child(lambda: _case(yaml_text, image_name, image))
+    results = in_child(lambda: _case(yaml_text, image_name, image), deadline_s=CASE_DEADLINE_S, warm_up=_warm_up)
     assert isinstance(results, list)
     for name, code in results:
         event(f"{name}: exit {code}")
@@ -150,7 +89,7 @@ def _case(yaml_text: str | bytes, image_name: str, image: bytes) -> list[tuple[s
             ("map convert", ["map", "convert", str(y), "-o", str(folder / "out" / "c")]),
             ("keepout check", ["keepout", "check", str(y), str(y)]),
         ):
-            code, _, err = _run_cli(args)
+            code, _, err = run_cli_here(args)
             assert code in (0, 1, 2), (name, code, err)
             assert "Traceback" not in err, (name, err)
             if code == 2:

@@ -12,7 +12,7 @@ from tests.helpers import REPO
 
 SEED_SPEC = REPO / "specs" / "rosorin.yaml"
 
-__all__ = ["SEED_SPEC", "deep_merge", "load_patched", "patched_spec_text"]
+__all__ = ["SEED_SPEC", "deep_merge", "load_patched", "merged_spec", "patched_spec_text"]
 
 
 def deep_merge(base: Any, patch: Any) -> Any:
@@ -37,6 +37,20 @@ def patched_spec_text(patch: dict[str, Any]) -> str:
 def load_patched(patch: dict[str, Any], path: Path = Path("robot.yaml")) -> LoadedSpec:
     """Validate the patched seed spec as if read from ``path`` (SpecError when invalid)."""
     return parse_spec(patched_spec_text(patch), path)
+
+
+def merged_spec(fragment: dict[str, Any]) -> dict[str, Any]:
+    """The seed spec with the fragment merged in as the import's header says: frames and lidar merge,
+    slam.overrides and slam.kept_map_parameters are replaced, start_order is taken when given."""
+    data: dict[str, Any] = yaml.safe_load(SEED_SPEC.read_text(encoding="utf-8"))
+    data["frames"].update(fragment["frames"])
+    data["lidar"].update(fragment["lidar"])
+    slam = fragment["slam"]
+    data["slam"]["overrides"] = slam["overrides"]
+    data["slam"]["kept_map_parameters"] = slam["kept_map_parameters"]
+    if "start_order" in slam:
+        data["slam"]["start_order"] = slam["start_order"]
+    return data
 
 
 def seed_slam_block() -> tuple[dict[str, Any], list[str]]:

@@ -22,7 +22,7 @@ from mapkeeper.schema import load_spec
 from mapkeeper.schema.rosparams import RosValue, read_param_file, resolve_node
 from mapkeeper.schema.slam_import import import_slam_yaml
 from tests.helpers import run_cli, shared_path
-from tests.schema.patching import SEED_SPEC, seed_slam_block, seed_slam_yaml
+from tests.schema.patching import merged_spec, seed_slam_block, seed_slam_yaml
 
 FIXTURES = Path(__file__).parent / "import_fixtures"
 STOCK_FILES = (
@@ -49,20 +49,6 @@ def cli(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str
     code = main([str(a) for a in args])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
-
-
-def merged_spec(fragment: dict[str, Any]) -> dict[str, Any]:
-    """The seed spec with the fragment merged in as the import's header says: frames and lidar merge,
-    slam.overrides and slam.kept_map_parameters are replaced, start_order is taken when given."""
-    data: dict[str, Any] = yaml.safe_load(SEED_SPEC.read_text(encoding="utf-8"))
-    data["frames"].update(fragment["frames"])
-    data["lidar"].update(fragment["lidar"])
-    slam = fragment["slam"]
-    data["slam"]["overrides"] = slam["overrides"]
-    data["slam"]["kept_map_parameters"] = slam["kept_map_parameters"]
-    if "start_order" in slam:
-        data["slam"]["start_order"] = slam["start_order"]
-    return data
 
 
 def node_values(path: Path, node: str = "/slam_toolbox", **launch_vars: str) -> dict[str, RosValue]:
