@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from mapkeeper import printer
 from mapkeeper.errors import ErrorItem, UsageError
 
-__all__ = ["add_json", "add_spec_option", "emit_errors", "emit_json", "spec_path"]
+__all__ = ["add_json", "add_spec_option", "allow_negative_numbers", "emit_errors", "emit_json", "spec_path"]
 
 
 def add_spec_option(p: argparse.ArgumentParser, *, required: bool = True) -> None:
@@ -38,6 +39,21 @@ def spec_path(args: argparse.Namespace) -> Path | None:
     if path is None and getattr(args, "_spec_required", True):
         raise UsageError("no robot spec: pass --spec PATH or set MAPKEEPER_SPEC")
     return path
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-(([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|inf|infinity|nan)$", re.IGNORECASE)
+
+
+def allow_negative_numbers(p: argparse.ArgumentParser) -> None:
+    """Read a word like ``-1e3``, ``-1.`` or ``-inf`` as a value (``--from -inf 0``, ``--pose -2 0 -1.5e0``).
+
+    argparse takes a word that starts with ``-`` for an option unless its own pattern calls it a
+    negative number, which knows only ``-1`` and ``-.5`` (argparse.py, ``_negative_number_matcher``,
+    Python 3.10-3.13); any other number ended in a usage error, "expected 2 arguments". No option of
+    mapkeeper looks like a number, so widening the pattern changes nothing else (argparse.py
+    ``_parse_optional``: a word it matches is a positional value while no option looks like one).
+    """
+    p._negative_number_matcher = _NEGATIVE_NUMBER
 
 
 def add_json(p: argparse.ArgumentParser, help_: str = "print one JSON document on stdout") -> None:

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, allow_negative_numbers, emit_json, spec_path
 from mapkeeper.errors import CheckFailed, UsageError
 
 if TYPE_CHECKING:
@@ -62,6 +62,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
 
 def _fill_options(p: argparse.ArgumentParser) -> None:
+    allow_negative_numbers(p)  # --from -1e3 0, --from -inf 0 (refused as not finite, not as a usage error)
     p.add_argument("--from", dest="seed", nargs=2, type=float, metavar=("X", "Y"), help="seed point (map frame, m)")
     add_spec_option(p, required=False)
     p.add_argument("--free-rule", choices=("pixel", "nav2"), help="pixel >= --free-min (seed) or Nav2-free")

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from mapkeeper.commands._common import add_json, emit_json
+from mapkeeper.commands._common import add_json, allow_negative_numbers, emit_json
 from mapkeeper.errors import UsageError
 
 __all__ = ["register"]
@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     show = verbs.add_parser("show", help="draw the map as a PNG (keepout overlay, poses, scale bar)")
     show.add_argument("map", type=Path, metavar="MAP.yaml")
+    allow_negative_numbers(show)  # --pose -1e3 0 -inf
     show.add_argument(
         "--keepout",
         type=Path,

@@ -190,14 +190,30 @@ def test_alias_bomb_in_a_map_yaml_is_not_expanded(tmp_path: Path) -> None:
 # --- 14.10: command-line values -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("value", ["nan", "inf"])
-def test_keepout_make_from_a_non_finite_point(tmp_path: Path, value: str) -> None:
+@pytest.mark.parametrize(("x", "y"), [("nan", "0"), ("inf", "0"), ("-inf", "0"), ("0", "-nan"), ("-Infinity", "1")])
+def test_keepout_make_from_a_non_finite_point(tmp_path: Path, x: str, y: str) -> None:
+    """`--from -inf 0` was read as an option and ended in argparse's multi-line usage error."""
     shutil_copy_example(tmp_path)
     (tmp_path / "m.yaml").write_text(EXAMPLE.read_text())
     before = _listing(tmp_path)
-    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", value, "0")
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", x, y)
     _refused(r, "seed point", "must be finite numbers")
     assert _listing(tmp_path) == before
+
+
+def test_negative_numbers_in_any_notation_are_values(tmp_path: Path) -> None:
+    """argparse knew only `-1` and `-.5` as negative numbers; `-1.7e-1`, `-1.` and `-inf` were options."""
+    shutil_copy_example(tmp_path)
+    (tmp_path / "m.yaml").write_text(EXAMPLE.read_text())
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", "-1.7e-1", "7E-2", "-o", tmp_path / "k.yaml")
+    assert r.code == 0, r.err
+    assert r.out.splitlines()[0] == "allowed cells 7744 m2 19.36"  # the seed's home (-0.17, 0.07)
+    r = run_cli("keepout", "fit", tmp_path / "k.yaml", tmp_path / "m.yaml", "--from", "-1.7e-1", "7e-2", "--refill")
+    assert r.code == 0, r.err
+    r = run_cli("map", "show", EXAMPLE, "--pose", "-1.", "-2.5e-1", "-1.5e0", "-o", tmp_path / "x.png")
+    assert r.code == 0 and (tmp_path / "x.png").is_file(), r.err
+    r = run_cli("keepout", "make", tmp_path / "m.yaml", "--from", "-x", "0")
+    assert r.code == 2 and "argument --from: expected 2 arguments" in r.err  # a word that is no number stays one
 
 
 def test_map_show_output_onto_a_folder(tmp_path: Path) -> None:
@@ -221,7 +237,7 @@ def test_map_convert_output_onto_a_folder(tmp_path: Path) -> None:
     assert _listing(tmp_path) == ["c.yaml"]  # and no c.pgm beside it
 
 
-@pytest.mark.parametrize("value", ["nan", "inf"])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
 def test_map_show_pose_not_finite(tmp_path: Path, value: str) -> None:
     r = run_cli("map", "show", EXAMPLE, "--pose", value, "0", "0", "-o", tmp_path / "x.png")
     _refused(r, "--pose", "must be finite")
