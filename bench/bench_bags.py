@@ -32,6 +32,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench._verdict import Verdict
+
 REPO = Path(__file__).resolve().parent.parent
 
 BEAMS = 1440
@@ -259,9 +261,13 @@ def main() -> int:
             f" (failed: {failed or 'none'}; phantom comparisons {doc['phantom_comparisons']})"
         )
         ratio = results["baseline"][0] / wall
-        print(f"ratio check / baseline throughput: {ratio:.2f}x (target >= 0.6)")
-        print(f"check peak RSS: {rss:.0f} MB (target <= 300 MB)")
-        return 0 if ratio >= 0.6 and rss <= 300 else 1
+        verdict = Verdict("bench_bags")
+        print(
+            f"ratio check / baseline throughput: {ratio:.2f}x (target >= 0.6) "
+            f"{verdict.at_least('throughput', ratio, 0.6)}"
+        )
+        print(f"check peak RSS: {rss:.0f} MB (target <= 300 MB) {verdict.at_most('peak RSS', rss, 300, ' MB')}")
+        return verdict.finish()
     finally:
         if not args.keep and bag.exists():
             shutil.rmtree(bag)

@@ -39,6 +39,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from bench._verdict import Verdict  # noqa: E402
+
 RES = 0.05
 ORIGIN = (-1.358, -3.109)
 
@@ -179,7 +181,7 @@ def rss_peak_above(fn: Callable[[], object]) -> float | None:
     return float(status()["VmHWM"] - before)
 
 
-def fill_vs_seed(free: np.ndarray, s: tuple[int, int]) -> None:
+def fill_vs_seed(free: np.ndarray, s: tuple[int, int], verdict: Verdict) -> None:
     """Benchmark 1: the same free mask and seed cell through both fills."""
     from mapkeeper.maps.keepout import flood_fill
 
@@ -191,11 +193,11 @@ def fill_vs_seed(free: np.ndarray, s: tuple[int, int]) -> None:
     print(
         f"fill: mapkeeper {t_ours * 1e3:.0f} ms, seed deque {t_seed:.1f} s "
         f"({int(seen.sum())} cells, identical: {same}): {t_seed / t_ours:.0f}x "
-        f"(target >= 50x: {verdict(t_seed / t_ours >= 50)})"
+        f"(target >= 50x: {verdict.at_least('fill', t_seed / t_ours, 50)})"
     )
 
 
-def mask_vs_baselines(m: Any) -> None:
+def mask_vs_baselines(m: Any, verdict: Verdict) -> None:
     """apply_mask on the map's lattice and at half the map's resolution, each against plain numpy."""
     from mapkeeper.maps import OccupancyMap
     from mapkeeper.maps.maskfilter import apply_mask
@@ -207,16 +209,13 @@ def mask_vs_baselines(m: Any) -> None:
     coarse = OccupancyMap(data=coarse_data, resolution=2 * m.resolution, origin=m.origin)
     t_coarse = best_of(5, lambda: apply_mask(coarse, m))
     t_up = best_of(5, lambda: np.repeat(np.repeat(coarse_data, 2, axis=0), 2, axis=1))
+    same_ok = verdict.at_most("mask same lattice", t_same / t_copy, 3)
     print(
         f"mask: apply_mask same lattice {t_same * 1e3:.1f} ms vs copy {t_copy * 1e3:.1f} ms "
-        f"({t_same / t_copy:.1f}x, target <= 3: {verdict(t_same / t_copy <= 3)}); 2x coarser "
+        f"({t_same / t_copy:.1f}x, target <= 3: {same_ok}); 2x coarser "
         f"{t_coarse * 1e3:.1f} ms vs np.repeat upsample {t_up * 1e3:.1f} ms "
-        f"({t_coarse / t_up:.1f}x, target <= 3: {verdict(t_coarse / t_up <= 3)})"
+        f"({t_coarse / t_up:.1f}x, target <= 3: {verdict.at_most('mask 2x coarser', t_coarse / t_up, 3)})"
     )
-
-
-def verdict(ok: bool) -> str:
-    return "ok" if ok else "MISSED"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -231,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     parts = set(args.only or ("load", "fill", "memory", "mask", "command"))
+    verdict = Verdict("bench_maps")
 
     from PIL import Image
 
@@ -261,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"load: load_map {t_load * 1e3:.1f} ms, bare Pillow+numpy {t_bare * 1e3:.1f} ms (best of 15): "
             f"ratio {t_load / t_bare:.2f}, median of paired runs {median:.2f} "
-            f"(target <= 1.5: {verdict(t_load / t_bare <= 1.5)})"
+            f"(target <= 1.5: {verdict.at_most('load', t_load / t_bare, 1.5)})"
         )
         # Pillow's block cache reuses its image memory from one decode to the next in a loop,
         # while each load_map allocates fresh arrays; a CLI call loads once, so also time that.
@@ -277,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     s = seed_cell(m, x, y)
     assert s is not None
     if "fill" in parts:
-        fill_vs_seed(free_cells(m), s)
+        fill_vs_seed(free_cells(m), s, verdict)
 
     # 4. peak memory of keepout make above the loaded map
     if "memory" in parts:
@@ -296,14 +296,14 @@ def main(argv: list[str] | None = None) -> int:
         tracemalloc.stop()
         print(
             f"memory: keepout make peak {peak / 1e6:.1f} MB above the loaded map = {peak / cells:.2f} bytes/cell "
-            f"(target <= 6: {verdict(peak / cells <= 6)})"
+            f"(target <= 6: {verdict.at_most('memory', peak / cells, 6, ' B/cell')})"
         )
         if rss is not None:
             print(f"memory cross-check: resident set high-water mark {rss / cells:.2f} bytes/cell above the loaded map")
 
     # 5. a mask applied as KeepoutFilter does
     if "mask" in parts:
-        mask_vs_baselines(m)
+        mask_vs_baselines(m, verdict)
 
     # 2. whole command vs the seed's whole snippet as a script
     if "command" in parts:
@@ -341,10 +341,10 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"command: mapkeeper keepout make {t_cmd:.2f} s, seed snippet as a script {t_script:.1f} s "
             f"({out.stdout.strip()}; same mask bytes: {same_file}): {t_script / t_cmd:.0f}x "
-            f"(target >= 10x: {verdict(t_script / t_cmd >= 10)})"
+            f"(target >= 10x: {verdict.at_least('command', t_script / t_cmd, 10)})"
         )
     tmp_ctx.cleanup()
-    return 0
+    return verdict.finish()
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ Two clocks: the CPU time of the process (user + system, from wait4), which stays
 machine shared with other jobs, and wall time. The verdict uses CPU time; wall time is printed
 beside it. Run it on a quiet machine to trust the wall-time ratios too.
 
-    python bench/bench_spec.py [--runs N]
+    python -m bench.bench_spec [--runs N]
 """
 
 from __future__ import annotations
@@ -27,6 +27,10 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from bench._verdict import Verdict  # noqa: E402
+
 TARGETS = {"validate": 1.6, "render": 2.0}
 FLEET = 100
 FLEET_TARGET = 3.0  # validate of FLEET specs against validate of one, both cold
@@ -97,27 +101,25 @@ def main(argv: list[str] | None = None) -> int:
         f"baseline  python -c 'import pydantic, jinja2, yaml': median cpu {base_cpu * 1000:.1f} ms, "
         f"wall {base_wall * 1000:.1f} ms ({args.runs} runs each, interleaved)"
     )
-    ok = True
+    verdict = Verdict("bench_spec")
     for name, target in TARGETS.items():
         c = statistics.median(cpu[name])
         w = statistics.median(wall[name])
         ratio = c / base_cpu
-        ok &= ratio <= target
         print(
             f"{name:9} cpu {c * 1000:6.1f} ms = {ratio:.2f}x   wall {w * 1000:6.1f} ms = {w / base_wall:.2f}x   "
-            f"(target <= {target}x) {'ok' if ratio <= target else 'OVER TARGET'}"
+            f"(target <= {target}x) {verdict.at_most(name, ratio, target)}"
         )
     c = statistics.median(cpu["fleet"])
     w = statistics.median(wall["fleet"])
     one_cpu, one_wall = statistics.median(cpu["validate"]), statistics.median(wall["validate"])
     ratio = c / one_cpu
-    ok &= ratio <= FLEET_TARGET
     print(
         f"validate of {FLEET} specs in one process: cpu {c * 1000:6.1f} ms = {ratio:.2f}x one spec's validate   "
         f"wall {w * 1000:6.1f} ms = {w / one_wall:.2f}x   (target <= {FLEET_TARGET}x) "
-        f"{'ok' if ratio <= FLEET_TARGET else 'OVER TARGET'}"
+        f"{verdict.at_most(f'validate of {FLEET} specs', ratio, FLEET_TARGET)}"
     )
-    return 0 if ok else 1
+    return verdict.finish()
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench._verdict import Verdict
 from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store import MapStore
 
@@ -127,14 +128,17 @@ def main() -> int:
     print(f"bench_store: {mb:.1f} MB graph pair + {W}x{H} image, {args.runs} runs, median")
     print(f"  full save (stage, verify, hash, fsync, commit, rotate): {save_s * 1000:8.1f} ms")
     print(f"  baseline cp + sync of the same files:                   {cp_s * 1000:8.1f} ms")
-    print(f"  ratio save / (cp + sync): {r_time:.2f}x (target <= 1.5x)")
+    verdict = Verdict("bench_store")
+    print(f"  ratio save / (cp + sync): {r_time:.2f}x (target <= 1.5x) {verdict.at_most('save', r_time, 1.5)}")
     print(f"  10 unchanged saves use {used / 1e6:.2f} MB on disk, one copy {one_copy / 1e6:.2f} MB")
-    print(f"  ratio disk(10 saves) / disk(one copy): {r_disk:.3f}x (target <= 1.2x)")
+    print(
+        f"  ratio disk(10 saves) / disk(one copy): {r_disk:.3f}x (target <= 1.2x) "
+        f"{verdict.at_most('disk', r_disk, 1.2)}"
+    )
     if problems:
         print("  store failed verification: " + "; ".join(p.format() for p in problems))
-    ok = r_time <= 1.5 and r_disk <= 1.2 and not problems
-    print("  OK" if ok else "  TARGET MISSED")
-    return 0 if ok else 1
+    verdict.holds("verify", not problems, f"{len(problems)} problem(s) in the store after the saves")
+    return verdict.finish()
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ Targets: CPU at most 1 % of one core, RSS at most 80 MB. Baseline, measured in t
 same window: a bare Python child that only wakes at 10 Hz (`time.sleep(0.1)` in a loop), the floor
 any Python process with the same wake-up rate pays. Ratios are against it.
 
-    python bench/bench_supervisor.py [--seconds 60]
+    python -m bench.bench_supervisor [--seconds 60]
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from bench._verdict import Verdict  # noqa: E402
 from tests.components.conftest import make_first_map, write_spec  # noqa: E402
 from tests.components.simctl import SimProcess, short_dir  # noqa: E402
 
@@ -98,13 +99,12 @@ def main() -> int:
     )
     ratio = cpu / base_cpu if base_cpu > 0 else float("inf")
     print(f"  ratio       cpu x{ratio:.1f} of baseline, rss x{end.rss_mb / base_b.rss_mb:.1f} of baseline")
-    ok_cpu = cpu <= CPU_TARGET
-    ok_rss = end.hwm_mb <= RSS_TARGET_MB
+    verdict = Verdict("bench_supervisor")
     print(
-        f"  targets     cpu <= {CPU_TARGET * 100:.0f} %: {'ok' if ok_cpu else 'MISSED'};"
-        f" rss <= {RSS_TARGET_MB:.0f} MB: {'ok' if ok_rss else 'MISSED'}"
+        f"  targets     cpu <= {CPU_TARGET * 100:.0f} %: {verdict.at_most('cpu', cpu * 100, CPU_TARGET * 100, ' %')};"
+        f" rss <= {RSS_TARGET_MB:.0f} MB: {verdict.at_most('rss', end.hwm_mb, RSS_TARGET_MB, ' MB')}"
     )
-    return 0 if ok_cpu and ok_rss else 1
+    return verdict.finish()
 
 
 if __name__ == "__main__":
