@@ -10,6 +10,7 @@ names another program to ask) or while another writer holds the store lock.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +42,32 @@ def _store(args: argparse.Namespace) -> MapStore:
     return store
 
 
+def _os_errors_as_store_errors(verb: str, handler: Callable[[argparse.Namespace], int]) -> Any:
+    """``handler``, with an OSError the store did not word itself (an unreadable folder, a mask file that
+    cannot be written) turned into one line, exit 2 (issue 14.7). A closed stdout stays the CLI's."""
+
+    def run(args: argparse.Namespace) -> int:
+        from mapkeeper.errors import StoreError
+        from mapkeeper.store._fs import os_error_message
+
+        try:
+            return handler(args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise StoreError(f"maps {verb} failed: {os_error_message(exc)}") from exc
+
+    return run
+
+
+def _warnings(store: MapStore) -> None:
+    """Print what the store noticed and repaired on the way (a lost pointer, a written-through kept file)."""
+    from mapkeeper import printer
+
+    for w in store.warnings:
+        printer.warn(w)
+
+
 def _mb(n: int) -> str:
     return f"{n / 1e6:.2f} MB"
 
@@ -60,6 +87,7 @@ def _list(args: argparse.Namespace) -> int:
     store = _store(args)
     versions = store.versions()
     problems = {v.stamp: store.verify_version(v) for v in versions}
+    kept_problems = store.kept_problems()
     if args.json:
         docs = []
         for v in versions:
@@ -73,6 +101,7 @@ def _list(args: argparse.Namespace) -> int:
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
                 "legacy_files": [str(p) for p in store.legacy_files()],
+                "kept_problems": [p.format() for p in kept_problems],
                 "versions": docs,
             }
         )
@@ -106,6 +135,8 @@ def _list(args: argparse.Namespace) -> int:
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
+    for problem in kept_problems:
+        printer.warn(f"the kept map is not whole: {problem.format()}")
     if not versions:
         printer.line("no versions yet: install the first map with `mapkeeper maps install-first NAME`")
     return 0
@@ -141,7 +172,9 @@ def _install_first(args: argparse.Namespace) -> int:
 
     store = _store(args)
     name = args.name or store.original
-    if not store.install_first(name):
+    installed = store.install_first(name)
+    _warnings(store)
+    if not installed:
         p = store.kept_paths[0]
         try:
             st = p.stat()
@@ -166,6 +199,7 @@ def _restore(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.restore(args.stamp)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -199,6 +233,7 @@ def _commit_remap(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.commit_remap(args.dir)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -241,7 +276,9 @@ def _import(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.store import import_bundle
 
-    r = import_bundle(_store(args), args.bundle, replace=args.replace)
+    store = _store(args)
+    r = import_bundle(store, args.bundle, replace=args.replace)
+    _warnings(store)
     if args.json:
         emit_json(
             {
@@ -332,7 +369,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         p.add_argument("--maps-dir", type=Path, help="the store's folder (default: maps.directory of the spec)")
         if json_:
             add_json(p)
-        p.set_defaults(handler=handler)
+        p.set_defaults(handler=_os_errors_as_store_errors(name, handler))
         return p
 
     verb("list", "the history as a table: stamp, why, sizes, growth, identity, verified", _list)

@@ -13,6 +13,7 @@ import contextlib
 import os
 import secrets
 import shutil
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,14 +23,23 @@ from mapkeeper.errors import StoreError
 from mapkeeper.mapfolder import GRAPH_SUFFIXES, HISTORY, META, MapFolder, graph_files
 from mapkeeper.schema.models import GrowthGuard
 from mapkeeper.store import identity as _identity
-from mapkeeper.store._fs import HashCache, Holder, StoreLock, hash_file, utc_now
+from mapkeeper.store._fs import (
+    HashCache,
+    Holder,
+    StoreLock,
+    SupervisorHolder,
+    SupervisorLock,
+    hash_file,
+    store_os_error,
+    utc_now,
+)
 from mapkeeper.store.history import History
 from mapkeeper.store.identity import IdentityMismatch
 from mapkeeper.store.images import stage_image
 from mapkeeper.store.quarantine import Quarantined, read_quarantine
 from mapkeeper.store.tidy import Tidier
 from mapkeeper.store.txn import GuardRefused, SaveTransaction
-from mapkeeper.store.version import MANIFEST, Problem, Version, read_manifest, verify_files
+from mapkeeper.store.version import Problem, Version, read_manifest, verify_files
 from mapkeeper.store.writer import StagedFiles, StoreWriter
 
 if TYPE_CHECKING:
@@ -114,6 +124,7 @@ class MapStore:
         self.warnings: list[str] = []
         """Non-fatal problems of the last operations (tidying after a commit point), for the caller to log."""
         self._lock = StoreLock(self.folder.lock_file)
+        self._supervisor = SupervisorLock(self.folder.supervisor_lock_file)
         self._txn: SaveTransaction | None = None
         self._history = History(self.folder)
         self._tidier = Tidier(self.folder, self._history, history)
@@ -175,20 +186,38 @@ class MapStore:
         """True when any writer holds the store lock now."""
         return self._lock.is_locked()
 
+    def claim_supervisor(self, command: str | None = None) -> SupervisorLock:
+        """Hold ``.mapkeeper/supervisor.lock`` for this process's life (issue 14.2); the supervisor calls it first.
+
+        A second supervisor on the same maps folder gets SupervisorRunning (exit 2) naming the first one's
+        pid, user, command and start time. ``command`` defaults to this process's command line. Keep the
+        returned lock referenced until exit (or ``release()`` it at a clean stop).
+        """
+        self.folder.require()
+        self._supervisor.acquire(command if command is not None else " ".join(sys.argv) or "mapkeeper supervise")
+        return self._supervisor
+
+    def supervisor_holder(self) -> SupervisorHolder | None:
+        """Who holds the supervisor lock, as its holder recorded it (None when nobody recorded one)."""
+        return self._supervisor.holder()
+
     @contextlib.contextmanager
     def writer(self, owner: str) -> Iterator[StoreWriter]:
         """Hold the lock, recover what a killed writer left, and hand out the write interface."""
         with self.lock(owner):
-            self._tidier.wait()
-            self.meta.mkdir(exist_ok=True)
-            for d in (self.objects, self.staging, self.history_dir, self.quarantine_dir):
-                d.mkdir(parents=True, exist_ok=True)
-            if self._txn is None:
-                self._writer.recover()
             try:
-                yield self._writer
-            finally:
-                self._writer.fix_owner()
+                self._tidier.wait()
+                self.meta.mkdir(exist_ok=True)
+                for d in (self.objects, self.staging, self.history_dir, self.quarantine_dir):
+                    d.mkdir(parents=True, exist_ok=True)
+                if self._txn is None:
+                    self._writer.recover()
+                try:
+                    yield self._writer
+                finally:
+                    self._writer.fix_owner()
+            except OSError as exc:  # a full, read-only or not-writable folder: one clear line, never a traceback
+                raise store_os_error(exc, self.root, f"{owner} failed, the kept map is untouched") from exc
 
     # -------------------------------------------------------------- reading
     def kept_version(self) -> Version | None:
@@ -204,8 +233,8 @@ class MapStore:
         return self._history.version(stamp)
 
     def kept_exists(self) -> bool:
-        """True when anything is at the kept paths (a kept graph, even one the store does not manage yet)."""
-        return any(os.path.lexists(p) for p in self.kept_paths) or os.path.lexists(self.current)
+        """True when the store keeps a version, or a graph it does not manage yet is at the kept paths."""
+        return self.kept_version() is not None or any(p.is_file() and not p.is_symlink() for p in self.kept_paths)
 
     def quarantined(self) -> list[Quarantined]:
         """Every refused or interrupted save in ``history/quarantine/``, newest first, with its reason."""
@@ -220,12 +249,10 @@ class MapStore:
         return self._writer.legacy_files()
 
     def verify(self) -> list[Problem]:
-        """Check every version against its manifest and the kept paths against the kept version."""
+        """Check every version against its manifest, and that the kept map is whole (:meth:`kept_problems`)."""
         self.tidy_wait()
         cache = HashCache()
         problems: list[Problem] = []
-        if not self.history_dir.is_dir():
-            return problems
         for d in sorted(self._history.version_dirs()):
             if not d.is_dir():
                 continue
@@ -236,28 +263,77 @@ class MapStore:
                 problems.append(Problem(where, "unreadable", exc.message))
                 continue
             problems.extend(verify_files(v, where=where, cache=cache))
-        problems.extend(self._verify_kept())
+        problems.extend(self.kept_problems(cache))
         return problems
 
     def verify_version(self, v: Version) -> list[Problem]:
         """Check one version against its manifest."""
         return verify_files(v, where=f"{HISTORY}/{v.stamp}")
 
-    def _verify_kept(self) -> list[Problem]:
+    def kept_problems(self, cache: HashCache | None = None) -> list[Problem]:
+        """What keeps the kept map from being whole: the pointers, the kept and live names, the kept copy.
+
+        ``current`` must be the store's relative pointer into its own history (14.5); ``kept`` must point
+        at the copy of that same version; every kept/live name of the version must be the store's link and
+        resolve (no dangling link, 14.1), its content the manifest's (no write-through, 10.9); a name the
+        version does not have must not exist. Empty only when slam_toolbox and navigation would open
+        exactly the kept version's files.
+        """
+        cache = cache or HashCache()
+        f = self.folder
         problems: list[Problem] = []
-        stamp = self._history.current_stamp()
-        if stamp is None:
-            if os.path.lexists(self.current):
-                problems.append(Problem(f"{META}/current", "unreadable", "not a symlink to a version"))
+        pointer = self._history.current_pointer()
+        stamp, why = pointer.stamp, pointer.problem
+        versions = self._history.versions()
+        if why is not None:
+            problems.append(
+                Problem(
+                    f"{META}/current", "mismatched", f"{why}; the next writer keeps the newest version that verifies"
+                )
+            )
+        kept = next((v for v in versions if v.stamp == stamp), None) if stamp else None
+        if stamp is not None and kept is None:
+            problems.append(
+                Problem(f"{META}/current", "missing", f"names {HISTORY}/{stamp}, which is not a complete version")
+            )
+        if stamp is None and why is None and versions:
+            problems.append(
+                Problem(
+                    f"{META}/current",
+                    "missing",
+                    f"no kept version although history holds {len(versions)}; the next writer keeps the newest "
+                    "that verifies",
+                )
+            )
+        if kept is None:
+            for name in f.managed_names:
+                link = self.root / name
+                if link.is_symlink() and not link.exists():
+                    problems.append(
+                        Problem(name, "missing", f"dangling link to {link.readlink()}: no kept map behind it")
+                    )
             return problems
-        if not (self.history_dir / stamp / MANIFEST).is_file():
-            problems.append(Problem(f"{META}/current", "missing", f"points at {HISTORY}/{stamp}, which is gone"))
-            return problems
-        for name in self.graph_names:
+        if pointer.legacy:
+            problems.append(
+                Problem(
+                    f"{META}/current",
+                    "mismatched",
+                    f"points into {HISTORY}/{kept.stamp} itself (the layout before the kept copy): a write through "
+                    "a kept name would change history; the next save or restore gives the kept names their own copy",
+                )
+            )
+        else:
+            problems.extend(self._writer.checkout.problems(kept, cache))
+        for name in f.managed_names:
             link = self.root / name
-            want = self.folder.current_link(name)
-            if not link.is_symlink() or str(link.readlink()) != want:
-                problems.append(Problem(name, "mismatched", f"is not the store's link to {want}"))
+            want = f.current_link(name)
+            if name in kept.files:
+                if not link.is_symlink() or str(link.readlink()) != want:
+                    problems.append(Problem(name, "mismatched", f"is not the store's link to {want}"))
+                elif not link.exists():
+                    problems.append(Problem(name, "missing", f"dangling link to {want}"))
+            elif os.path.lexists(link):
+                problems.append(Problem(name, "mismatched", f"is not part of the kept version {kept.stamp}"))
         return problems
 
     # ------------------------------------------------------------- identity
@@ -353,9 +429,7 @@ class MapStore:
     # -------------------------------------------------------- installing
     def install_first(self, name: str) -> bool:
         """Install ``<root>/<name>.posegraph + .data`` (+ image) as the first kept version; False if one exists."""
-        if self.kept_exists():
-            return False
-        with self.writer("mapkeeper install-first"):
+        with self.writer("mapkeeper install-first"):  # recovers a kept map whose pointer was lost first
             if self.kept_exists():
                 return False
             src = {n: self.root / f for n, f in zip(self.graph_names, graph_files(name), strict=True)}

@@ -22,8 +22,9 @@ commands must agree: a spec `validate` accepts renders, one it refuses is refuse
 `diff` too; a rendered file holds no control character; a fragment `import` prints merges into the
 seed spec and validates.
 
-The cases are fixed (derandomized) so CI is stable; MAPKEEPER_FUZZ_RANDOM=1 draws new ones and
-MAPKEEPER_FUZZ_SCALE=N runs N times as many. The number of cases tried is printed at the end.
+The cases are fixed (derandomized) so CI is stable; MAPKEEPER_FUZZ_RANDOM=1 draws new ones,
+MAPKEEPER_FUZZ_SCALE=N runs N times as many and MAPKEEPER_FUZZ_EXAMPLES=N exactly N per test. The
+number of cases tried is printed at the end.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ pytestmark = pytest.mark.fuzz
 
 CASE_DEADLINE_S = 30.0  # a case runs four commands on a few KB; each takes well under a second
 SCALE = max(1, int(os.environ.get("MAPKEEPER_FUZZ_SCALE", "1")))
+EXAMPLES = int(os.environ.get("MAPKEEPER_FUZZ_EXAMPLES", "0"))  # per test, as the other fuzz suites take it
 RANDOM = os.environ.get("MAPKEEPER_FUZZ_RANDOM", "") not in ("", "0")
 TRIED: Counter[str] = Counter()
 
@@ -68,7 +70,7 @@ _RENDERED_CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f\u2028\u2029]")
 
 def _settings(examples: int) -> settings:
     return settings(
-        max_examples=examples * SCALE,
+        max_examples=EXAMPLES or examples * SCALE,
         deadline=None,  # the forked child has its own, and kills a hang
         database=None,
         derandomize=not RANDOM,
