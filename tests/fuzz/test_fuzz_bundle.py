@@ -35,12 +35,13 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from tests.fuzz.test_fuzz_maps import in_child
+from tests.fuzz.forked import in_child
 from tests.store.bundlekit import exported, snapshot_tree
 from tests.store.storekit import ORIGINAL, fake_systemctl, make_store, write_first_map, write_spec
 
 pytestmark = pytest.mark.fuzz
 
+CASE_DEADLINE_S = 60.0  # a case imports and verifies a small store: a few seconds at most, even under load
 FUZZ_EXAMPLES = int(os.environ.get("MAPKEEPER_FUZZ_EXAMPLES", "100"))
 FUZZ = settings(
     max_examples=FUZZ_EXAMPLES,
@@ -158,7 +159,7 @@ def _case(base: Base, target: str, bundle: bytes, mutate: Any) -> list[tuple[str
 
 
 def run_case(base: Base, target: str, bundle: bytes, mutate: Any) -> None:
-    results = in_child(lambda: _case(base, target, bundle, mutate))
+    results = in_child(lambda: _case(base, target, bundle, mutate), deadline_s=CASE_DEADLINE_S)
     assert isinstance(results, list)
     for name, code in results:
         event(f"{name}: exit {code}")
