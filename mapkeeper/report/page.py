@@ -14,7 +14,7 @@ import hashlib
 from collections.abc import Callable, Iterable
 from html import escape
 
-from mapkeeper.report.data import Piece, QuarantineEntry, Report, VersionEntry
+from mapkeeper.report.data import Piece, QuarantineEntry, Report, StoreState, VersionEntry
 from mapkeeper.report.pictures import Picture
 from mapkeeper.report.plot import graph_plot
 
@@ -32,10 +32,10 @@ h2 { font-size: 19px; margin: 32px 0 12px; padding-bottom: 6px; border-bottom: 2
 h3 { font-size: 16px; margin: 0 0 6px; }
 .sub { color: var(--muted); margin: 0 0 18px; }
 code, .mono { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 13px; }
-.cards { display: grid; grid-template-columns: repeat(auto-fit, minmax(200px, 1fr)); gap: 12px; }
+.cards { display: grid; grid-template-columns: repeat(auto-fit, minmax(165px, 1fr)); gap: 12px; }
 .card { background: var(--card); border: 1px solid var(--line); border-radius: 8px; padding: 12px 14px; }
 .card .k { color: var(--muted); font-size: 12px; text-transform: uppercase; letter-spacing: .04em; }
-.card .v { font-size: 16px; font-weight: 600; overflow-wrap: anywhere; }
+.card .v { font-size: 15px; font-weight: 600; overflow-wrap: anywhere; }
 .card .n { color: var(--muted); font-size: 13px; overflow-wrap: anywhere; }
 .ok { color: var(--ok); } .bad { color: var(--bad); } .warn { color: var(--warn); }
 .badge { display: inline-block; border-radius: 999px; padding: 1px 9px; font-size: 12px; font-weight: 600;
@@ -135,6 +135,12 @@ def _thumb(pic: Picture | None, alt: str, missing: str) -> str:
     )
 
 
+def _supervisor_line(s: StoreState) -> str:
+    if s.source == "bundle":
+        return "not known (a bundle)"
+    return "running" if s.supervisor else "none running"
+
+
 def _state(report: Report) -> str:
     s = report.state
     verify = (
@@ -147,6 +153,7 @@ def _state(report: Report) -> str:
         ("verify", verify, escape(s.verify_how)),
         ("free disk", escape(disk), escape(disk_note)),
         ("store lock", escape(s.lock_holder or "free"), escape(s.lock_note)),
+        ("supervisor", escape(_supervisor_line(s)), escape(s.supervisor or "")),
         ("history", f"{len(report.versions)} version(s)", f"{len(report.quarantine)} refused save(s) in quarantine"),
     ]
     out = ['<section id="state"><div class="cards">']
