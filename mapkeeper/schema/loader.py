@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from mapkeeper.errors import ErrorItem, SpecError
 from mapkeeper.schema._types import shown
 from mapkeeper.schema.models import RobotSpec
-from mapkeeper.schema.nav2 import resolve_nav2
+from mapkeeper.schema.nav2 import nav2_findings
 from mapkeeper.schema.resolve import resolve_slam
 
 __all__ = ["MAX_FILE_BYTES", "LoadedSpec", "Located", "compose_node", "load_spec", "parse_spec", "read_text_file"]
@@ -367,12 +367,13 @@ def parse_spec(text: str, path: Path) -> LoadedSpec:
     except ValidationError as exc:
         raise _spec_error(path, _expand(exc), lines) from None
     resolved = resolve_slam(spec)
-    nav2 = resolve_nav2(spec)  # the navigation section's rules need Nav2's stock table (schema/nav2.py)
-    errors = [(_loc(f.field), f.message) for f in resolved.errors] + [(f.loc, f.message) for f in nav2.errors]
+    nav2 = nav2_findings(spec)  # the navigation section's rules (schema/nav2.py)
+    errors = [(_loc(f.field), f.message) for f in resolved.errors]
+    errors += [(f.loc, f.message) for f in nav2 if not f.warning]
     if errors:
         raise _spec_error(path, errors, lines)
     warnings = [Located(f.field, f.message, _line_for(lines, _loc(f.field))) for f in resolved.findings if f.warning]
-    warnings += [Located(f.field, f.message, _line_for(lines, f.loc)) for f in nav2.findings if f.warning]
+    warnings += [Located(f.field, f.message, _line_for(lines, f.loc)) for f in nav2 if f.warning]
     digest = _sha256(text.encode("utf-8")).hexdigest()
     return LoadedSpec(spec=spec.with_resolved_slam(resolved), path=path, sha256=digest, warnings=warnings, lines=lines)
 

@@ -44,6 +44,7 @@ __all__ = [
     "ResolvedNav2",
     "check_leaf",
     "flatten",
+    "nav2_findings",
     "nest",
     "refuse_control_message",
     "resolve_nav2",
@@ -333,9 +334,8 @@ def _derived(node: str, frames: dict[str, str]) -> dict[str, Any]:
     return {name: frames[src] for (n, name), src in DERIVED.items() if n == node}
 
 
-def resolve_nav2(spec: RobotSpec) -> ResolvedNav2:
-    """Every node's final parameters and the keepout overlay; never raises (problems are findings)."""
-    findings: list[Nav2Finding] = []
+def _own_blocks(spec: RobotSpec, findings: list[Nav2Finding]) -> dict[str, dict[str, Any]]:
+    """The spec's own blocks, flat and checked (node key -> parameters); problems go to ``findings``."""
     nav = spec.navigation
     if nav is None:
         findings.append(
@@ -346,18 +346,33 @@ def resolve_nav2(spec: RobotSpec) -> ResolvedNav2:
                 warning=True,
             )
         )
-    own = dict(nav.nav2_params) if nav is not None else {}
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for info in NODES:
+        if info.key in nav.nav2_params:
+            out[info.key] = _own_block(info.key, nav.nav2_params[info.key], spec, findings)
+            _stock_type_problems(info.key, out[info.key], findings)
+    return out
+
+
+def nav2_findings(spec: RobotSpec) -> list[Nav2Finding]:
+    """The rules' findings alone (what the loader reports): the stock table is read only for nodes the spec
+    names, so a spec that names none validates without it."""
+    findings: list[Nav2Finding] = []
+    _own_blocks(spec, findings)
+    return findings
+
+
+def resolve_nav2(spec: RobotSpec) -> ResolvedNav2:
+    """Every node's final parameters and the keepout overlay; never raises (problems are findings)."""
+    findings: list[Nav2Finding] = []
+    own = _own_blocks(spec, findings)
     frames = spec.frames.model_dump()
     blocks: dict[str, dict[str, Any]] = {}
     sources: dict[str, str] = {}
     for info in NODES:
-        if info.key in own:
-            flat = _own_block(info.key, own[info.key], spec, findings)
-            _stock_type_problems(info.key, flat, findings)
-            sources[info.key] = "spec"
-        else:
-            flat = dict(stock()["nodes"][info.key]["params"])
-            sources[info.key] = "stock"
+        flat = own[info.key] if info.key in own else dict(stock()["nodes"][info.key]["params"])
+        sources[info.key] = "spec" if info.key in own else "stock"
         blocks[info.key] = {SIM_TIME: False, **flat, **_derived(info.key, frames)}
     own_filters = blocks["global_costmap"].get("filters", [])
     keepout = {
