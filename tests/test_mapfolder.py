@@ -55,7 +55,7 @@ def test_the_spec_render_and_the_store_agree_on_the_keepout_name(tmp_path: Path)
     assert ctx["paths"]["keepout_mask"] == f"{loaded.spec.maps.directory}/floor_live_keepout.yaml"
     assert ctx["names"] == folder.to_json()
     launch = render(loaded)["launch/nav.launch.py"]
-    assert "KEEPOUT_MASK = os.path.join(MAPS, 'floor_live_keepout.yaml')" in launch
+    assert f"KEEPOUT_MASK = '{loaded.spec.maps.directory}/floor_live_keepout.yaml'" in launch
     store = MapStore.from_spec(loaded, navigation_active=lambda: False)
     assert store.keepout_mask == folder.keepout_mask
 
