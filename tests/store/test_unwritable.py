@@ -7,10 +7,12 @@ mount, the not-writable case drops to another uid with setpriv, the full case a 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import pickle
 import shutil
 import subprocess
-import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,7 +21,7 @@ import pytest
 
 from mapkeeper.errors import StoreError
 from mapkeeper.store import MapStore, StoreDiskFull, StoreNotWritable, export_store
-from tests.helpers import REPO, CliResult, need_root, need_tool, run_cli
+from tests.helpers import CliResult, need_root, need_tool, run_cli
 from tests.store.bundlekit import snapshot_tree
 from tests.store.storekit import (
     ORIGINAL,
@@ -129,7 +131,6 @@ def test_the_api_raises_store_not_writable(read_only: Folder) -> None:
 def not_writable() -> Iterator[Folder]:
     """A store owned by root (0755) in a place another user can reach; the CLI runs as that user."""
     need_root()
-    need_tool("setpriv")
     top = Path(tempfile.mkdtemp(dir="/var/tmp", prefix="mapkeeper_ro_"))
     try:
         top.chmod(0o755)
@@ -146,19 +147,49 @@ def not_writable() -> Iterator[Folder]:
 
 
 def _as_other_user(*args: str | Path, env: dict[str, str]) -> CliResult:
-    full = {**os.environ, **env, "PYTHONPATH": str(REPO), "HOME": "/nonexistent"}
-    full.pop("MAPKEEPER_SPEC", None)
-    proc = subprocess.run(
-        ["setpriv", f"--reuid={OTHER_UID}", f"--regid={OTHER_UID}", "--clear-groups", sys.executable, "-m", "mapkeeper"]
-        + [str(a) for a in args],
-        cwd="/",
-        env=full,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    return CliResult(proc.returncode, proc.stdout, proc.stderr)
+    """`mapkeeper ARGS` as uid OTHER_UID: a forked child drops root and runs the CLI's entry point.
+
+    In-process rather than exec'd: the interpreter may live where another user cannot read it (a
+    pyenv build under /root, as in `dev.sh compat`), and what is tested is the store's code, not that.
+    """
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        code, out, err = 70, "", ""
+        try:
+            os.close(read_fd)
+            os.setgroups([])
+            os.setgid(OTHER_UID)
+            os.setuid(OTHER_UID)
+            os.environ.update(env)
+            os.environ.pop("MAPKEEPER_SPEC", None)
+            code, out, err = _cli([str(a) for a in args])
+        except BaseException:
+            import traceback
+
+            err = traceback.format_exc()
+        finally:
+            with os.fdopen(write_fd, "wb") as fh:
+                fh.write(pickle.dumps((code, out, err)))
+            os._exit(0)
+    os.close(write_fd)
+    with os.fdopen(read_fd, "rb") as fh:
+        data = fh.read()
+    os.waitpid(pid, 0)
+    code, out, err = pickle.loads(data)
+    return CliResult(code, out, err)
+
+
+def _cli(args: list[str]) -> tuple[int, str, str]:
+    from mapkeeper.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(args)
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+    return code, out.getvalue(), err.getvalue()
 
 
 def test_a_folder_the_user_may_not_write_refuses_every_writer_in_one_line(not_writable: Folder) -> None:
