@@ -30,6 +30,8 @@ from pathlib import Path
 
 import pytest
 
+from mapkeeper.render import render
+from mapkeeper.schema import load_spec
 from scripts.lab import robotlab
 from tests.helpers import REPO, need_root, need_tool
 
@@ -155,7 +157,8 @@ def test_the_quick_start_on_debian_12_without_python3_venv(tree: Tree) -> None:
     # pip's own "WARNING: Retrying ..." is the network's, not the set-up's
     noise = [ln for ln in setup.splitlines()[:-1] if not ln.startswith("dev.sh: ") and "Retrying" not in ln]
     assert noise == [], "setting up prints only its own step lines (no setuptools or pip warnings)"
-    assert "rendered 13 files for robot rosorin" in demo.stdout
+    rendered = len(render(load_spec(REPO / "specs" / "rosorin.yaml")))  # every generated file, whatever they are
+    assert f"rendered {rendered} files for robot rosorin" in demo.stdout
     assert (tree.root / SRC.lstrip("/") / "out/rosorin/config/slam.yaml").is_file()
 
     again = tree.run("bash scripts/dev.sh demo")
