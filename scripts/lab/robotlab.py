@@ -73,6 +73,7 @@ SUITE = "bookworm"
 CACHE_DIR = Path(os.environ.get("MAPKEEPER_LAB_CACHE", "/var/cache/mapkeeper-lab"))
 LAB_DIR = Path(os.environ.get("MAPKEEPER_LAB_DIR", "/dev/shm/mapkeeper-lab"))
 LOCK_PATH = Path(os.environ.get("MAPKEEPER_LAB_LOCK", "/run/mapkeeper-lab.lock"))
+LOCK_FD_ENV = "MAPKEEPER_LAB_LOCK_FD"  # a parent holding the lab lock hands its descriptor down by this
 PROPAGATE = Path("/run/systemd/nspawn/propagate")
 REPO = Path(__file__).resolve().parents[2]
 
@@ -858,21 +859,35 @@ def running(count: int, *, wait_s: float = 0.0, **kw: Any) -> Iterator[Lab]:
             teardown(lab_dir=kw.get("lab_dir", LAB_DIR))
 
 
+def _handed_down(path: Path) -> int | None:
+    """The lock's descriptor a parent handed to this process (LOCK_FD_ENV), if it is that lock file."""
+    raw = os.environ.get(LOCK_FD_ENV, "")
+    if not raw.isdigit():
+        return None
+    try:
+        held, want = os.fstat(int(raw)), path.stat()
+    except OSError:
+        return None
+    return int(raw) if (held.st_dev, held.st_ino) == (want.st_dev, want.st_ino) else None
+
+
 @contextlib.contextmanager
-def exclusive(lock_path: Path | None = None, *, wait_s: float = 0.0) -> Iterator[None]:
+def exclusive(lock_path: Path | None = None, *, wait_s: float = 0.0) -> Iterator[int]:
     """Hold the lab for this process: boot() tears down whatever lab it finds (crash recovery), so a
     second run started beside a live one (a benchmark during the e2e tests) would destroy that one's
     robots. A second holder waits up to ``wait_s`` (saying for whom), then is refused with the first
-    one's pid."""
+    one's pid. Yields the lock's descriptor: a child given it (``pass_fds`` and LOCK_FD_ENV) holds the
+    same lock, so a lab left running between two commands of one test is not taken by another run."""
     path = lock_path or LOCK_PATH
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    inherited = _handed_down(path)
+    fd = inherited if inherited is not None else os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         deadline = time.monotonic() + wait_s
         told = False
         while True:
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # the same open file as the parent's: granted
                 break
             except BlockingIOError:
                 holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
@@ -882,11 +897,13 @@ def exclusive(lock_path: Path | None = None, *, wait_s: float = 0.0) -> Iterator
                     _log(f"waiting up to {wait_s:.0f} s for the lab, in use by {holder}")
                     told = True
                 time.sleep(2.0)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()}: {' '.join(sys.argv)[:150]}\n".encode(), 0)
-        yield
+        if inherited is None:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()}: {' '.join(sys.argv)[:150]}\n".encode(), 0)
+        yield fd
     finally:
-        os.close(fd)
+        if inherited is None:
+            os.close(fd)
 
 
 # ------------------------------------------------------------------------------------------- CLI
