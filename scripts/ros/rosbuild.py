@@ -458,6 +458,10 @@ def ensure(*, apt: bool = True) -> dict[str, object]:
 
 
 RUNTIME_DEBS = HERE / "runtime-debs.txt"
+# rosdep keys of the installed package.xml files whose Debian 12 package has another name; keys that
+# are neither (python3-flake8, python3-pycodestyle: ament's linters; python3-importlib-resources: the
+# standard library on 3.11) are not run-time needs of the prefix.
+ROSDEP_DEBIAN = {"python3-lark-parser": "python3-lark", "python3-catkin-pkg-modules": "python3-catkin-pkg"}
 
 
 def _elf_files(prefix: Path) -> list[Path]:
@@ -474,22 +478,29 @@ def _elf_files(prefix: Path) -> list[Path]:
 
 def _owner_packages(paths: set[str]) -> dict[str, str]:
     """Debian package owning each library path (merged /usr: /lib paths are tried as /usr/lib too)."""
-    owners: dict[str, str] = {}
+    candidates: dict[str, list[str]] = {}
     for path in sorted(paths):
-        real = os.path.realpath(path)
-        candidates = [path, real]
-        for c in list(candidates):
+        forms = [path, os.path.realpath(path)]
+        for c in list(forms):
             if c.startswith("/usr/lib/"):
-                candidates.append(c[len("/usr") :])
+                forms.append(c[len("/usr") :])
             elif c.startswith("/lib/"):
-                candidates.append("/usr" + c)
-        for c in candidates:
-            q = subprocess.run(["dpkg-query", "-S", c], capture_output=True, text=True, check=False)
-            if q.returncode == 0 and q.stdout:
-                owners[path] = q.stdout.split(":", 1)[0].strip()
-                break
-        else:
+                forms.append("/usr" + c)
+        candidates[path] = forms
+    every = sorted({c for forms in candidates.values() for c in forms})
+    # one query for all: dpkg-query prints "pkg[, pkg]: path" for the paths it knows
+    q = subprocess.run(["dpkg-query", "-S", *every], capture_output=True, text=True, check=False)
+    owner_of: dict[str, str] = {}
+    for line in q.stdout.splitlines():
+        pkgs, sep, where = line.partition(": ")
+        if sep:
+            owner_of[where.strip()] = pkgs.split(",")[0].split(":")[0].strip()
+    owners: dict[str, str] = {}
+    for path, forms in candidates.items():
+        found = [owner_of[c] for c in forms if c in owner_of]
+        if not found:
             raise BuildError(f"no Debian package owns {path} (needed by the prefix)")
+        owners[path] = found[0]
     return owners
 
 
@@ -523,9 +534,10 @@ def runtime_debs(prefix: Path = PREFIX) -> dict[str, str]:
     keys = re.compile(r"<(?:exec_depend|depend)(?:\s[^>]*)?>\s*(python3-[A-Za-z0-9.+-]+)\s*</")
     for xml in sorted((prefix / "share").glob("*/package.xml")):
         for key in keys.findall(xml.read_text(errors="replace")):
-            q = subprocess.run(["dpkg-query", "-W", "-f=${Status}", key], capture_output=True, text=True, check=False)
+            deb = ROSDEP_DEBIAN.get(key, key)
+            q = subprocess.run(["dpkg-query", "-W", "-f=${Status}", deb], capture_output=True, text=True, check=False)
             if "install ok installed" in q.stdout:
-                debs.setdefault(key, f"Python module (exec_depend of {xml.parent.name})")
+                debs.setdefault(deb, f"Python module (exec_depend {key} of {xml.parent.name})")
     debs.setdefault("python3", "the interpreter rclpy and the ros2 CLI are built for (/usr/bin/python3)")
     return dict(sorted(debs.items()))
 
