@@ -2,6 +2,8 @@
 # Developer entry point: the two commands of the README, and what CI runs.
 #   bash scripts/dev.sh demo   set up, then render the seed robot's files from specs/rosorin.yaml
 #   bash scripts/dev.sh test   set up (system packages too when root), then ruff, mypy and the whole test suite
+#                              (without the real-ROS tests)
+#   bash scripts/dev.sh ros    build or unpack the ROS 2 Humble prefix, then the real-ROS tests (tests/ros)
 # Set-up is idempotent: the virtualenv (.venv) is reinstalled only when pyproject.toml changed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -64,7 +66,54 @@ case "${1:-}" in
     "$VENV/bin/ruff" format --check .
     "$VENV/bin/mypy"
     shift
-    "$VENV/bin/python" -m pytest "$@"
+    # The real-ROS tests (marker ros) need Debian's python with the prefix sourced: their own stage,
+    # bash scripts/dev.sh ros (a -m given here replaces this one).
+    "$VENV/bin/python" -m pytest -m "not ros" "$@"
+    ;;
+  ros)
+    # The real ROS 2 Humble stage (tests/ros, marker ros; tests/ros/README.md): build or unpack the
+    # prefix (scripts/ros/rosbuild.py, cached under /var/cache/mapkeeper-ros), then run the ros tests
+    # under Debian's python (rclpy's C extension is built for it) in a venv that sees Debian's packages
+    # and has mapkeeper installed editable, with the prefix sourced.
+    shift
+    ci=false
+    [ "${CI:-}" = true ] && ci=true
+    ROS_PREFIX=${MAPKEEPER_ROS_PREFIX:-/opt/ros/humble}
+    if [ "$(id -u)" = 0 ]; then
+      if ! /usr/bin/python3 scripts/ros/rosbuild.py ensure; then
+        $ci && { echo "dev.sh ros: the ROS 2 prefix could not be built or unpacked" >&2; exit 1; }
+        echo "dev.sh ros: no usable ROS 2 prefix: the ros tests will skip" >&2
+      fi
+    elif ! /usr/bin/python3 scripts/ros/rosbuild.py check >/dev/null 2>&1; then
+      echo "dev.sh ros: not root and no built prefix at $ROS_PREFIX: the ros tests will skip" >&2
+    fi
+    RVENV=${MAPKEEPER_ROS_VENV:-$ROOT/.cache/venv-ros}
+    if [ ! -x /usr/bin/python3 ]; then
+      $ci && { echo "dev.sh ros: no /usr/bin/python3" >&2; exit 1; }
+      echo "dev.sh ros: no /usr/bin/python3 (Debian's python, which rclpy is built for): skipped" >&2
+      exit 0
+    fi
+    rwant=$( (cat pyproject.toml; /usr/bin/python3 -V) | sha256sum | cut -c1-16)
+    if [ "$(cat "$RVENV/.mapkeeper-stamp" 2>/dev/null)" != "$rwant" ]; then
+      rm -rf "$RVENV"
+      /usr/bin/python3 -m venv --system-site-packages "$RVENV"
+      # rosidl's generated C extensions are built against Debian's numpy: keep exactly that one (a
+      # numpy 2 from PyPI would not load them)
+      np=$(/usr/bin/python3 -c 'import numpy; print(numpy.__version__)' 2>/dev/null || true)
+      if [ -n "$np" ]; then echo "numpy==$np" >"$RVENV/constraints.txt"; else : >"$RVENV/constraints.txt"; fi
+      "$RVENV/bin/python" -m pip install -q -c "$RVENV/constraints.txt" -e ".[test]"
+      echo "$rwant" >"$RVENV/.mapkeeper-stamp"
+    fi
+    if [ -f "$ROS_PREFIX/setup.bash" ]; then
+      set +u
+      # shellcheck disable=SC1091
+      source "$ROS_PREFIX/setup.bash"
+      set -u
+    fi
+    # pytest options alone: run tests/ros (a path given picks its own tests)
+    case " $* " in *" tests"*) ;; *) set -- "$@" tests/ros ;; esac
+    # the prefix's launch_testing registers pytest plugins written for pytest < 7 (hookimpl `path`)
+    "$RVENV/bin/python" -m pytest -p no:launch_testing -p no:launch_ros -m ros "$@"
     ;;
   bench)
     # Each benchmark prints its figures and ratios against a baseline measured in the same run.
@@ -101,7 +150,7 @@ case "${1:-}" in
     "$V310/bin/python" -m pytest -q tests/schema tests/render tests/maps tests/store tests/components tests/test_cli.py "$@"
     ;;
   *)
-    echo "usage: bash scripts/dev.sh demo|test|compat [pytest args] | bench [NAME...]" >&2
+    echo "usage: bash scripts/dev.sh demo|test|ros|compat [pytest args] | bench [NAME...]" >&2
     exit 2
     ;;
 esac
