@@ -40,6 +40,9 @@ def ros_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosEnv]:
             yield session
         finally:
             session.stop_all()
+            # a ros2 CLI graph query may have started this domain's ros2 daemon, which detaches itself
+            # (ros2cli daemon/daemonize.py) and would outlive the session
+            session.run(["ros2", "daemon", "stop"], timeout=30)
 
 
 @pytest.fixture(scope="session")

@@ -33,7 +33,7 @@ def test_rmw_is_cyclonedds(ros: RosEnv, probe: Probe) -> None:
     import rclpy.utilities
 
     assert rclpy.utilities.get_rmw_implementation_identifier() == "rmw_cyclonedds_cpp"
-    out = ros.run(["ros2", "node", "list"])
+    out = ros.run(["ros2", "node", "list", "--no-daemon"])
     assert out.returncode == 0, out.stderr
     assert "/mapkeeper_test_probe" in out.stdout.split()
 
