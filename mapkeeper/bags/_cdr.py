@@ -19,7 +19,20 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Pose2D", "ScanView", "TfEdge", "is_cdr_le", "read_odometry", "read_scan", "read_tf", "yaw_of"]
+__all__ = [
+    "Pose2D",
+    "ScanView",
+    "TfEdge",
+    "is_cdr_le",
+    "read_odometry",
+    "read_scan",
+    "read_tf",
+    "usable_pose",
+    "yaw_of",
+]
+
+QUATERNION_NORMALIZATION_TOLERANCE = 10e-3  # tf2 buffer_core.cpp line 63
+MAX_POSITION_M = 1e7  # a planar position beyond 10,000 km is no robot's
 
 _U32 = struct.Struct("<I")
 _STAMP_LEN = struct.Struct("<iII")  # header.stamp.sec, .nanosec, frame_id length
@@ -41,7 +54,7 @@ class ScanView(NamedTuple):
 
 
 class Pose2D(NamedTuple):
-    """A planar pose read from Odometry or a transform: header stamp, frames, x, y, yaw."""
+    """A planar pose read from Odometry or a transform: header stamp, frames, x, y, yaw (see :func:`usable_pose`)."""
 
     stamp_ns: int
     frame_id: str
@@ -49,6 +62,7 @@ class Pose2D(NamedTuple):
     x: float
     y: float
     yaw: float
+    usable: bool = True
 
 
 class TfEdge(NamedTuple):
@@ -60,11 +74,34 @@ class TfEdge(NamedTuple):
     x: float
     y: float
     yaw: float
+    usable: bool = True  # False: tf2 would ignore it (see usable_pose)
 
 
 def is_cdr_le(raw: bytes | memoryview) -> bool:
     """Whether ``raw`` starts with the little-endian plain CDR encapsulation header (00 01)."""
     return len(raw) >= 4 and raw[0] == 0 and raw[1] == 1
+
+
+def usable_pose(position: tuple[float, float, float], rotation: tuple[float, float, float, float]) -> bool:
+    """Whether a pose is one tf2 would take: no NaN, a quaternion of norm 1 within 10e-3.
+
+    tf2's BufferCore::setTransform ignores a transform with a NaN value ("TF_NAN_INPUT") or a
+    denormalized quaternion ("TF_DENORMALIZED_QUATERNION"), geometry2 tf2/src/buffer_core.cpp lines
+    232-262. Positions must also be finite and within MAX_POSITION_M here, since the motion checks
+    compute with them (tf2 itself lets an infinite translation through).
+    """
+    return _usable(position[0], position[1], sum(position) + sum(rotation), sum(q * q for q in rotation))
+
+
+def _usable(x: float, y: float, total: float, norm2: float) -> bool:
+    # total: the sum of the seven values, NaN or inf exactly when one of them is (or it overflows,
+    # which only values far beyond MAX_POSITION_M or a unit quaternion do); norm2: |q|^2
+    return (
+        total - total == 0.0
+        and -MAX_POSITION_M <= x <= MAX_POSITION_M
+        and -MAX_POSITION_M <= y <= MAX_POSITION_M
+        and abs(norm2 - 1.0) < QUATERNION_NORMALIZATION_TOLERANCE
+    )
 
 
 def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -91,7 +128,10 @@ def read_scan(raw: bytes) -> ScanView | None:
     stamp, frame, pos = _header(raw, 4)
     pos = _align(pos, 4)
     a_min, a_max, a_inc, _t_inc, _scan_t, r_min, r_max, n = _SCAN_FIELDS.unpack_from(raw, pos)
-    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=pos + _SCAN_FIELDS.size)
+    start = pos + _SCAN_FIELDS.size
+    if start + 4 * n > len(raw):  # never trust a length field the bytes cannot hold
+        raise ValueError(f"it declares {n} ranges, its {len(raw)} bytes hold at most {max(len(raw) - start, 0) // 4}")
+    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=start)
     return ScanView(stamp, frame, a_min, a_max, a_inc, r_min, r_max, ranges)
 
 
@@ -104,8 +144,9 @@ def read_odometry(raw: bytes) -> Pose2D | None:
     (clen,) = _U32.unpack_from(raw, pos)
     child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
     pos = _align(pos + 4 + clen, 8)
-    x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
-    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw))
+    x, y, z, qx, qy, qz, qw = _POSE.unpack_from(raw, pos)
+    ok = _usable(x, y, x + y + z + qx + qy + qz + qw, qx * qx + qy * qy + qz * qz + qw * qw)
+    return Pose2D(stamp, frame, child, x, y, yaw_of(qx, qy, qz, qw), ok)
 
 
 def read_tf(raw: bytes) -> list[TfEdge] | None:
@@ -125,7 +166,8 @@ def read_tf(raw: bytes) -> list[TfEdge] | None:
         (clen,) = u32(raw, pos)
         child = raw[pos + 4 : pos + 3 + clen].decode() if clen else ""
         pos = 4 + ((pos + 4 + clen + 7 - 4) & ~7)
-        x, y, _z, qx, qy, qz, qw = pose(raw, pos)
+        x, y, z, qx, qy, qz, qw = pose(raw, pos)
         pos += 56
-        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw_of(qx, qy, qz, qw)))
+        ok = _usable(x, y, x + y + z + qx + qy + qz + qw, qx * qx + qy * qy + qz * qz + qw * qw)
+        edges.append(TfEdge(sec * 1_000_000_000 + nsec, parent, child, x, y, yaw_of(qx, qy, qz, qw), ok))
     return edges

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 
 if TYPE_CHECKING:
     from mapkeeper.bags.checks import BagReport
@@ -14,7 +16,24 @@ if TYPE_CHECKING:
 __all__ = ["register"]
 
 
+@contextmanager
+def _one_line_errors() -> Iterator[None]:
+    """Bag errors quote names from the bag: escape their control characters so each stays one line."""
+    from mapkeeper.bags.reader import one_line
+    from mapkeeper.errors import BagError
+
+    try:
+        yield
+    except BagError as exc:
+        raise BagError(one_line(exc.message), path=exc.path) from None
+
+
 def _check(args: argparse.Namespace) -> int:
+    with _one_line_errors():
+        return _run_check(args)
+
+
+def _run_check(args: argparse.Namespace) -> int:
     from functools import partial
 
     from mapkeeper import printer
@@ -32,7 +51,7 @@ def _check(args: argparse.Namespace) -> int:
         settings = CheckSettings.from_spec(None)
     report = check_bag(args.bag, settings, partial(printer.progress, f"reading {args.bag.name}", enabled=not args.json))
     if args.json:
-        printer.emit_json(report.to_json())
+        emit_json(report.to_json())
     else:
         _print_report(report)
     return 0 if report.ok else 1
@@ -40,26 +59,35 @@ def _check(args: argparse.Namespace) -> int:
 
 def _print_report(r: BagReport) -> None:
     from mapkeeper import printer
+    from mapkeeper.bags.reader import one_line
 
     comp = f", {r.compression}" if r.compression else ""
     printer.line(
         f"{r.bag}: ROS {r.ros} bag ({r.storage}{comp}), {r.messages} messages, {r.duration_s:.1f} s, "
-        f"{r.size_bytes / 1e6:.1f} MB; checked against {r.settings.spec or 'stock values (no spec)'}"
+        f"{r.size_bytes / 1e6:.1f} MB; checked against {r.settings.against}"
     )
     printer.table(
         "topics",
         ["topic", "type", "count", "rate Hz"],
-        [(t.topic, t.msgtype + ("" if t.known_type else " (unknown type)"), t.count, _hz(t.rate_hz)) for t in r.topics],
+        [(one_line(t.topic), _type_cell(t.msgtype, t.known_type), t.count, _hz(t.rate_hz)) for t in r.topics],
     )
     dynamic = [x for x in r.tf_links if not x.static]
     if dynamic:
-        rows = [(f"{x.parent} -> {x.child}", x.count, _hz(x.rate_hz), x.max_gap_s) for x in dynamic]
+        rows = [(one_line(f"{x.parent} -> {x.child}"), x.count, _hz(x.rate_hz), x.max_gap_s) for x in dynamic]
         printer.table("TF links (/tf)", ["link", "count", "rate Hz", "max gap s"], rows)
     if r.tf_links:
-        printer.line(f"TF chain: {' -> '.join(r.tf_chain)}; {len(r.tf_links) - len(dynamic)} static link(s)")
+        chain = one_line(" -> ".join(r.tf_chain))
+        printer.line(f"TF chain: {chain}; {len(r.tf_links) - len(dynamic)} static link(s)")
     for c in r.checks:
-        printer.line(f"{c.status.upper():4}  {c.name}: {c.detail}")
+        for finding in c.items or [c.detail]:  # one line per finding
+            printer.line(f"{c.status.upper():4}  {c.name}: {one_line(finding)}")
     printer.line("bag check: " + ("ok" if r.ok else "FAILED"))
+
+
+def _type_cell(msgtype: str, known: bool) -> str:
+    from mapkeeper.bags.reader import one_line
+
+    return one_line(msgtype) + ("" if known else " (unknown type)")
 
 
 def _hz(rate: float | None) -> str:
@@ -67,6 +95,11 @@ def _hz(rate: float | None) -> str:
 
 
 def _map(args: argparse.Namespace) -> int:
+    with _one_line_errors():
+        return _run_map(args)
+
+
+def _run_map(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.bags.export import export_map, parse_at
     from mapkeeper.bags.reader import require_rosbags
@@ -83,12 +116,14 @@ def _map(args: argparse.Namespace) -> int:
         occupied_thresh=args.occupied_thresh,
     )
     if args.json:
-        printer.emit_json(result.to_json())
+        emit_json(result.to_json())
     else:
         printer.line(
             f"{result.yaml_path}: {result.width}x{result.height} @ {result.resolution:g} m from {args.topic} "
             f"at {result.offset_s:.3f} s ({result.index + 1} of {result.count} maps), image {result.image_path.name}"
         )
+        for text in result.warnings:
+            printer.warn(text)
     return 0
 
 

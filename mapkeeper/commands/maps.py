@@ -1,4 +1,5 @@
-"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp).
+"""`mapkeeper maps ...`: the map store (list, verify, install-first, restore, commit-remap, export, import, stamp,
+report).
 
 Every command takes ``--spec`` (default $MAPKEEPER_SPEC): the store is the spec's
 ``maps.directory``. Restore, commit-remap and import refuse while the navigation
@@ -9,10 +10,11 @@ names another program to ask) or while another writer holds the store lock.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mapkeeper.commands._common import add_json, add_spec_option, spec_path
+from mapkeeper.commands._common import add_json, add_spec_option, emit_json, spec_path
 
 if TYPE_CHECKING:
     from mapkeeper.store import MapStore, Version
@@ -21,12 +23,49 @@ __all__ = ["register"]
 
 
 def _store(args: argparse.Namespace) -> MapStore:
+    """The spec's store (or --maps-dir's); StoreError (exit 2) naming the path when the folder is not there."""
+    from mapkeeper.components.units import navigation_probe
+    from mapkeeper.errors import StoreError
     from mapkeeper.schema import load_spec
     from mapkeeper.store import MapStore
 
     path = spec_path(args)
     assert path is not None
-    return MapStore.from_spec(load_spec(path).with_maps_dir(args.maps_dir))
+    loaded = load_spec(path).with_maps_dir(args.maps_dir)
+    store = MapStore.from_spec(loaded, navigation_active=navigation_probe(loaded.spec.services.navigation))
+    try:
+        store.folder.require()
+    except StoreError as exc:  # else a mistyped path lists as an empty history and verifies "ok"
+        what = "path is a file, not a folder" if store.root.exists() else "folder does not exist"
+        source = "--maps-dir" if args.maps_dir is not None else f"maps.directory of {path}"
+        raise StoreError(f"no map store here: the {what} ({source})", path=exc.path) from None
+    return store
+
+
+def _os_errors_as_store_errors(verb: str, handler: Callable[[argparse.Namespace], int]) -> Any:
+    """``handler``, with an OSError the store did not word itself (an unreadable folder, a mask file that
+    cannot be written) turned into one line, exit 2 (issue 14.7). A closed stdout stays the CLI's."""
+
+    def run(args: argparse.Namespace) -> int:
+        from mapkeeper.errors import StoreError
+        from mapkeeper.store._fs import os_error_message
+
+        try:
+            return handler(args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise StoreError(f"maps {verb} failed: {os_error_message(exc)}") from exc
+
+    return run
+
+
+def _warnings(store: MapStore) -> None:
+    """Print what the store noticed and repaired on the way (a lost pointer, a written-through kept file)."""
+    from mapkeeper import printer
+
+    for w in store.warnings:
+        printer.warn(w)
 
 
 def _mb(n: int) -> str:
@@ -42,12 +81,23 @@ def _growth(v: Version, older: Version | None, kept_name: str) -> str:
     return f"{d / 1e6:+.2f} MB{pct}"
 
 
+def _keepout_status(store: MapStore) -> dict[str, Any] | None:
+    """Whether navigation serves the keepout mask: only one stamped with the kept identity (nav.launch.py's
+    keepout_check, mapkeeper/templates/launch/nav.launch.py.j2, applies the same rule at every start)."""
+    mask = store.keepout_mask
+    if not mask.exists():
+        return None
+    kept, made_for = store.identity(), store.identity_of(mask)
+    return {"mask": str(mask), "served": kept is not None and made_for == kept, "made_for": made_for, "kept": kept}
+
+
 def _list(args: argparse.Namespace) -> int:
     from mapkeeper import printer
 
     store = _store(args)
     versions = store.versions()
     problems = {v.stamp: store.verify_version(v) for v in versions}
+    kept_problems = store.kept_problems()
     if args.json:
         docs = []
         for v in versions:
@@ -56,11 +106,13 @@ def _list(args: argparse.Namespace) -> int:
             d["graph_bytes"] = v.graph_bytes(store.kept)
             d["problems"] = [p.format() for p in problems[v.stamp]]
             docs.append(d)
-        printer.emit_json(
+        emit_json(
             {
                 "store": str(store.root),
                 "kept": next((v.stamp for v in versions if v.kept), None),
                 "legacy_files": [str(p) for p in store.legacy_files()],
+                "keepout": _keepout_status(store),
+                "kept_problems": [p.format() for p in kept_problems],
                 "versions": docs,
             }
         )
@@ -90,9 +142,20 @@ def _list(args: argparse.Namespace) -> int:
         f"map store {store.root} (* = kept)",
         ["stamp", "why", "graph", "image", "growth", "identity", "verified"],
         rows,
+        keep=["stamp"],  # `maps restore STAMP` needs it whole
     )
     for p in store.legacy_files():
         printer.warn(f"{p} is not managed by the store yet; the next save or install adopts it")
+    for problem in kept_problems:
+        printer.warn(f"the kept map is not whole: {problem.format()}")
+    keepout = _keepout_status(store)
+    if keepout is not None and not keepout["served"]:
+        made_for = keepout["made_for"] or "(no identity: no readable .mapid sidecar)"
+        printer.warn(
+            f"{keepout['mask']} was made for map {made_for}, not the kept map {keepout['kept']}: navigation starts "
+            "without it (a mask in another map's frame forbids the wrong places); make a new one, or "
+            "`mapkeeper maps stamp` it if it was made on the kept map"
+        )
     if not versions:
         printer.line("no versions yet: install the first map with `mapkeeper maps install-first NAME`")
     return 0
@@ -105,7 +168,7 @@ def _verify(args: argparse.Namespace) -> int:
     problems = store.verify()
     versions = store.versions()
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "store": str(store.root),
                 "versions": len(versions),
@@ -128,7 +191,9 @@ def _install_first(args: argparse.Namespace) -> int:
 
     store = _store(args)
     name = args.name or store.original
-    if not store.install_first(name):
+    installed = store.install_first(name)
+    _warnings(store)
+    if not installed:
         p = store.kept_paths[0]
         try:
             st = p.stat()
@@ -153,22 +218,30 @@ def _restore(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.restore(args.stamp)
+    _warnings(store)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.version.stamp,
                 "restored_from": r.source.stamp,
                 "identity": r.version.identity,
                 "identity_changed": r.identity_changed,
                 "removed": r.removed,
+                "rewritten": r.rewritten,
                 "checksums": [{"file": n, "kept": a, "manifest": b, "equal": a == b} for n, a, b in r.checksums],
             }
         )
     else:
+        name_w = max([24, *(len(n) + 1 for n, _, _ in r.checksums)])
+        stamp_w = max(12, len(r.source.stamp))
+        printer.line(f"sha256 (first 12 hex digits) of the kept files now and in the manifest of {r.source.stamp}:")
+        printer.line(f"{'file':<{name_w}}{'kept now':<14}{r.source.stamp:<{stamp_w + 2}}check")
         for n, a, b in r.checksums:
-            printer.line(f"{n:<24} kept {a[:12]}  {r.source.stamp} {b[:12]}  {'equal' if a == b else 'DIFFERENT'}")
+            printer.line(f"{n:<{name_w}}{a[:12]:<14}{b[:12]:<{stamp_w + 2}}{'equal' if a == b else 'DIFFERENT'}")
         for n in r.removed:
             printer.line(f"removed stale {store.root / n} (not part of {r.source.stamp})")
+        for note in r.rewritten:
+            printer.line(f"fixed the live image of {r.source.stamp}: {note}")
         printer.line(
             f"restored {r.source.stamp} as the kept map (new version {r.version.stamp}); start navigation again"
         )
@@ -182,8 +255,9 @@ def _commit_remap(args: argparse.Namespace) -> int:
 
     store = _store(args)
     r = store.commit_remap(args.dir)
+    _warnings(store)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.version.stamp,
                 "identity": r.version.identity,
@@ -212,9 +286,7 @@ def _export(args: argparse.Namespace) -> int:
 
     r = export_store(_store(args), args.output)
     if args.json:
-        printer.emit_json(
-            {"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size}
-        )
+        emit_json({"bundle": str(r.path), "kept": r.kept, "versions": r.versions, "extras": r.extras, "bytes": r.size})
     else:
         printer.line(
             f"{r.path}: {len(r.versions)} version(s) (kept {r.kept}), {len(r.extras)} other file(s), {_mb(r.size)}"
@@ -226,9 +298,11 @@ def _import(args: argparse.Namespace) -> int:
     from mapkeeper import printer
     from mapkeeper.store import import_bundle
 
-    r = import_bundle(_store(args), args.bundle, replace=args.replace)
+    store = _store(args)
+    r = import_bundle(store, args.bundle, replace=args.replace)
+    _warnings(store)
     if args.json:
-        printer.emit_json(
+        emit_json(
             {
                 "kept": r.kept.stamp,
                 "identity": r.kept.identity,
@@ -267,8 +341,47 @@ def _stamp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from mapkeeper import printer
+    from mapkeeper.errors import UsageError
+    from mapkeeper.fsutil import atomic_write_text, check_output_path, make_parent_folders
+    from mapkeeper.report.build import from_bundle, from_store
+    from mapkeeper.schema import load_spec
+    from mapkeeper.store import MapStore
+
+    if args.output is None and not args.json:
+        raise UsageError("maps report: give -o FILE.html (the page) and/or --json (the data)")
+    if args.from_bundle is not None and args.maps_dir is not None:
+        raise UsageError("maps report: --from-bundle reads a bundle, --maps-dir a folder: give one of them")
+    if args.output is not None:
+        check_output_path(args.output, make_parents=True)  # before the slow work
+    path = spec_path(args)
+    assert path is not None
+    loaded = load_spec(path)
+    robot, page = loaded.spec.robot.name, args.output is not None
+    if args.from_bundle is not None:
+        like = MapStore.from_spec(loaded, navigation_active=None)
+        made = from_bundle(args.from_bundle, like, robot=robot, page=page)
+    else:
+        made = from_store(_store(args), robot=robot, page=page)
+    if args.output is not None and made.html is not None:
+        make_parent_folders(args.output)
+        atomic_write_text(args.output, made.html)
+    r = made.report
+    if args.json:
+        emit_json(r.to_json())
+    else:
+        printer.line(
+            f"wrote {args.output} ({_mb(len(made.html or ''))}): {len(r.versions)} version(s), "
+            f"{len(r.quarantine)} refused save(s), store {'ok' if r.state.verify_ok else 'NOT ok'}"
+        )
+    for piece in r.stale:
+        printer.warn(f"{piece.name} was made for {piece.identity or 'no recorded map'}, not for the kept map")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp`."""
+    """Register `maps list|verify|install-first|restore|commit-remap|export|import|stamp|report`."""
     group = sub.add_parser("maps", help="the map store: kept graph, history, restore, backup")
     verbs = group.add_subparsers(dest="verb", metavar="VERB")
 
@@ -278,7 +391,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         p.add_argument("--maps-dir", type=Path, help="the store's folder (default: maps.directory of the spec)")
         if json_:
             add_json(p)
-        p.set_defaults(handler=handler)
+        p.set_defaults(handler=_os_errors_as_store_errors(name, handler))
         return p
 
     verb("list", "the history as a table: stamp, why, sizes, growth, identity, verified", _list)
@@ -308,3 +421,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p = verb("stamp", "mark a keepout mask / home pose as made for the kept map (or --check it)", _stamp, json_=False)
     p.add_argument("files", type=Path, nargs="+", help="keepout mask YAML, home pose JSON, ...")
     p.add_argument("--check", action="store_true", help="only check; exit 1 when a file was made for another map")
+    p = verb("report", "the map history as one self-contained HTML page (pictures, plot, quarantine)", _report)
+    p.add_argument("-o", "--output", type=Path, help="the page to write (FILE.html)")
+    p.add_argument(
+        "--from-bundle",
+        type=Path,
+        metavar="FILE.tar",
+        help="read a backup bundle (checked as `maps import` checks it) instead of the maps folder; nothing restored",
+    )

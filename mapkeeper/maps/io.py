@@ -1,11 +1,12 @@
 """Map files (map_server YAML + image) read and written exactly as nav2_map_server humble does.
 
 Loading follows ``nav2_map_server/src/map_io.cpp`` (1.1.20): the YAML keys and their checks
-(:func:`read_map_yaml`), then per pixel ``shade = mean(R, G, B[, alpha in trinary when the image
-has alpha]) / 65535`` on GraphicsMagick Q16 quanta, ``occ = shade`` (negate) or ``1 - shade``,
-and the trinary / scale / raw rules with their strict comparisons. The per-pixel arithmetic is
-evaluated once per distinct sample value (a lookup table, in float64 with the same operation order
-as the C++), so the result is bit-for-bit Nav2's while the image is touched by numpy only.
+(:func:`mapkeeper.maps.mapyaml.read_map_yaml`, re-exported here), then per pixel
+``shade = mean(R, G, B[, alpha in trinary when the image has alpha]) / 65535`` on
+GraphicsMagick Q16 quanta, ``occ = shade`` (negate) or ``1 - shade``, and the trinary / scale /
+raw rules with their strict comparisons. The per-pixel arithmetic is evaluated once per distinct
+sample value (a lookup table, in float64 with the same operation order as the C++), so the
+result is bit-for-bit Nav2's while the image is touched by numpy only.
 
 Saving follows map_saver (``tryWriteMapToFile``): trinary 254 / 0 / 205, scale (grey levels,
 unknown transparent), raw, a PGM header of exactly three lines, and a YAML with the same keys in
@@ -16,18 +17,16 @@ full precision (map_saver's yaml-cpp emitter keeps 3 significant digits).
 
 from __future__ import annotations
 
-import math
-import re
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
 from mapkeeper.errors import MapFileError
-from mapkeeper.fsutil import atomic_write_bytes, atomic_write_text
+from mapkeeper.fsutil import atomic_write_bytes, atomic_write_text, check_output_path, make_parent_folders
 from mapkeeper.maps.images import QUANTUM_MAX, Raster, read_raster, scale_to_quantum
+from mapkeeper.maps.mapyaml import KNOWN_KEYS, MapMode, MapYaml, read_map_yaml
 
 __all__ = [
     "KNOWN_KEYS",
@@ -36,6 +35,7 @@ __all__ = [
     "MapMode",
     "MapYaml",
     "OccupancyMap",
+    "SavedMap",
     "cells_from_raster",
     "encode_image",
     "format_yaml",
@@ -44,36 +44,7 @@ __all__ = [
     "save_map",
 ]
 
-MapMode = Literal["trinary", "scale", "raw"]
 LoadStatus = Literal["MAP_DOES_NOT_EXIST", "INVALID_MAP_METADATA", "INVALID_MAP_DATA"]
-KNOWN_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
-
-# yaml-cpp's convert<double>: a decimal number (stream extraction consuming the whole scalar) or
-# one of YAML's special values.
-_FLOAT = re.compile(r"\A[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\Z")
-_INF = {".inf", ".Inf", ".INF", "+.inf", "+.Inf", "+.INF"}
-_NINF = {"-.inf", "-.Inf", "-.INF"}
-_NAN = {".nan", ".NaN", ".NAN"}
-_INT = re.compile(r"\A[-+]?\d+\Z")
-_TRUE = {"y", "Y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON"}
-_FALSE = {"n", "N", "no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF"}
-
-
-@dataclass(frozen=True, eq=False)
-class MapYaml:
-    """The parsed map_server YAML (``LoadParameters``) plus what mapkeeper reports about it."""
-
-    path: Path
-    image: Path  # resolved like Nav2: relative to the YAML's folder, no ~ expansion
-    image_text: str
-    resolution: float
-    origin: tuple[float, float, float]
-    origin_text: tuple[str, str, str]
-    negate: bool
-    occupied_thresh: float
-    free_thresh: float
-    mode: MapMode
-    unknown_keys: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +74,7 @@ class OccupancyMap:
     has_alpha: bool = False
     unknown_keys: tuple[str, ...] = ()
     origin_text: tuple[str, str, str] | None = None
+    repeated_keys: tuple[tuple[str, tuple[int, ...]], ...] = ()
 
     @property
     def width(self) -> int:
@@ -146,135 +118,6 @@ class MapLoadError(MapFileError):
     ) -> None:
         self.status: LoadStatus = status
         super().__init__(message, path=path, line=line)
-
-
-def _err(path: Path, key: str, reason: str) -> MapFileError:
-    return MapFileError(f"{key}: {reason}", path=path)
-
-
-def _as_string(doc: dict[str, Any], key: str, path: Path) -> str:
-    if key not in doc:
-        raise _err(path, key, "missing (map_server requires it)")
-    value = doc[key]
-    if not isinstance(value, str):
-        raise _err(path, key, f"must be a scalar, not a {'list' if isinstance(value, list) else 'mapping'}")
-    return value
-
-
-def _as_double(doc: dict[str, Any], key: str, path: Path) -> float:
-    return _scalar_double(_as_string(doc, key, path), key, path)
-
-
-def _scalar_double(text: str, key: str, path: Path) -> float:
-    if _FLOAT.match(text):
-        return float(text)
-    if text in _INF:
-        return math.inf
-    if text in _NINF:
-        return -math.inf
-    if text in _NAN:
-        return math.nan
-    raise _err(path, key, f"{text!r} is not a number")
-
-
-def read_map_yaml(yaml_path: Path | str) -> MapYaml:
-    """Parse and check a map_server YAML the way ``loadMapYaml`` does (plus three sanity checks).
-
-    Every scalar is read as text and converted like yaml-cpp's ``as<T>()`` (PyYAML's BaseLoader),
-    so ``resolution: 5e-2`` or ``negate: yes`` mean what they mean to Nav2. Beyond Nav2, a
-    non-finite or non-positive resolution, non-finite origin, thresholds outside 0..1 or
-    ``free_thresh`` above ``occupied_thresh`` are rejected: map_server would load such a map and
-    publish nonsense.
-    """
-    import yaml
-
-    if str(yaml_path) == "":
-        raise MapFileError("map YAML file name is empty")
-    path = Path(yaml_path)
-    if path.is_dir():
-        raise MapFileError("is a folder, not a map YAML", path=path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapFileError("map YAML does not exist", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapFileError(f"cannot read map YAML: {exc}", path=path) from None
-    try:
-        # BaseLoader builds only str/list/dict (yaml-cpp's view); libyaml's C version when present
-        doc = yaml.load(text, Loader=getattr(yaml, "CBaseLoader", yaml.BaseLoader))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        raise MapFileError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path, line=line) from None
-    if not isinstance(doc, dict):
-        raise MapFileError("a map YAML must be a mapping with image, resolution, origin, ...", path=path)
-
-    image_text = _as_string(doc, "image", path)
-    if image_text == "":
-        raise _err(path, "image", "the image tag is empty")
-    image = Path(image_text) if image_text.startswith("/") else path.parent / image_text
-
-    resolution = _as_double(doc, "resolution", path)
-    if not math.isfinite(resolution) or resolution <= 0.0:
-        raise _err(path, "resolution", f"{resolution} must be a positive number of metres per cell")
-
-    if "origin" not in doc:
-        raise _err(path, "origin", "missing (map_server requires it)")
-    origin_raw = doc["origin"]
-    if not isinstance(origin_raw, list) or not all(isinstance(v, str) for v in origin_raw):
-        raise _err(path, "origin", "must be a list of 3 numbers [x, y, yaw]")
-    if len(origin_raw) != 3:
-        raise _err(path, "origin", f"value of the 'origin' tag should have 3 elements, not {len(origin_raw)}")
-    origin = tuple(_scalar_double(v, "origin", path) for v in origin_raw)
-    if not all(math.isfinite(v) for v in origin):
-        raise _err(path, "origin", f"{list(origin)} must be finite numbers")
-
-    free_thresh = _as_double(doc, "free_thresh", path)
-    occupied_thresh = _as_double(doc, "occupied_thresh", path)
-
-    mode_text = doc.get("mode")
-    mode: MapMode
-    if mode_text is None:
-        mode = "trinary"
-    elif mode_text in ("trinary", "scale", "raw"):
-        mode = mode_text
-    else:
-        raise _err(path, "mode", f"{mode_text!r} is not one of trinary, scale, raw (map_server refuses it)")
-
-    negate_text = _as_string(doc, "negate", path)
-    if _INT.match(negate_text):
-        negate = int(negate_text) != 0
-    elif negate_text in _TRUE:
-        negate = True
-    elif negate_text in _FALSE:
-        negate = False
-    else:
-        raise _err(path, "negate", f"{negate_text!r} is neither an integer nor a boolean")
-
-    for key, value in (("free_thresh", free_thresh), ("occupied_thresh", occupied_thresh)):
-        if not 0.0 <= value <= 1.0:
-            raise _err(path, key, f"{value} is outside 0..1")
-    if free_thresh > occupied_thresh or (mode == "scale" and free_thresh == occupied_thresh):
-        raise _err(
-            path,
-            "free_thresh",
-            f"{free_thresh} must be below occupied_thresh {occupied_thresh} (thresholds out of order)",
-        )
-
-    unknown = tuple(str(k) for k in doc if k not in KNOWN_KEYS)
-    return MapYaml(
-        path=path,
-        image=image,
-        image_text=image_text,
-        resolution=resolution,
-        origin=(origin[0], origin[1], origin[2]),
-        origin_text=(origin_raw[0], origin_raw[1], origin_raw[2]),
-        negate=negate,
-        occupied_thresh=occupied_thresh,
-        free_thresh=free_thresh,
-        mode=mode,
-        unknown_keys=unknown,
-    )
 
 
 def _cells_from_qsum(
@@ -423,6 +266,7 @@ def load_map(yaml_path: Path | str) -> OccupancyMap:
         has_alpha=raster.alpha is not None,
         unknown_keys=meta.unknown_keys,
         origin_text=meta.origin_text,
+        repeated_keys=meta.repeated_keys,
     )
 
 
@@ -526,18 +370,43 @@ def encode_image(
     return out.getvalue()
 
 
-def save_warnings(m: OccupancyMap, mode: MapMode, image_format: str, free_thresh: float) -> list[str]:
-    """What is wrong with saving ``m`` this way (for the caller to print)."""
+def save_warnings(
+    m: OccupancyMap, mode: MapMode, image_format: str, free_thresh: float, occupied_thresh: float = 0.65
+) -> list[str]:
+    """What is lost or misread when ``m`` is saved this way (the caller decides how to show it)."""
     out: list[str] = []
-    unknown = int(np.count_nonzero((m.data < 0) | (m.data > 100)))
+    d = m.data
+    unknown = int(np.count_nonzero((d < 0) | (d > 100)))
     if mode == "trinary" and unknown and free_thresh > 1.0 - 205.0 / 255.0:
         out.append(
             f"free_thresh {free_thresh:g} with {unknown} unknown cells: map_server reloads the 205 "
             f"they are written as (occ {1 - 205 / 255:.3f} < {free_thresh:g}) as FREE; use 0.196"
         )
+    partial = (d > 0) & (d < 100)
+    n_partial = int(np.count_nonzero(partial))
+    if mode == "trinary" and n_partial:
+        # encode_image's trinary rule: <= free -> 254 (free), >= occupied -> 0, between -> 205
+        as_free = int(np.count_nonzero(partial & (d <= int(np.rint(free_thresh * 100.0)))))
+        as_occupied = int(np.count_nonzero(partial & (d >= int(np.rint(occupied_thresh * 100.0)))))
+        out.append(
+            f"{n_partial} cells hold values between 0 and 100 (a scale or raw map: costs, speed limits); "
+            f"trinary collapses them to free ({as_free}), occupied ({as_occupied}) or unknown "
+            f"({n_partial - as_free - as_occupied}); mode raw keeps every value (map convert --mode raw)"
+        )
     if mode == "scale" and image_format == "pgm" and unknown:
         out.append("scale mode needs transparency for unknown cells, which PGM cannot hold; use png")
     return out
+
+
+class SavedMap(NamedTuple):
+    """What :func:`save_map` wrote, and what the caller should tell the user about it."""
+
+    yaml_path: Path
+    image_path: Path
+    warnings: tuple[str, ...]
+
+
+MAX_ORIGIN_DIGITS = 17  # a double's every significant digit
 
 
 def save_map(
@@ -549,13 +418,16 @@ def save_map(
     free_thresh: float = 0.196,
     occupied_thresh: float = 0.65,
     origin_digits: int | None = None,
-    warn: Callable[[str], None] | None = None,
-) -> tuple[Path, Path]:
+    make_parents: bool = False,
+) -> SavedMap:
     """Write ``base.yaml`` + ``base.<image_format>`` like map_saver, each atomically.
 
     ``origin_digits=3`` reproduces map_saver's 3-significant-digit YAML numbers; the default
-    writes the exact values. Warnings (205-reads-as-free, scale in PGM) go to ``warn``
-    (default: the printer's stderr warning). Raises MapFileError on thresholds map_saver refuses.
+    writes the exact values. Prints nothing: warnings (205 read as free, partial cells collapsed
+    by trinary, scale in PGM) come back in :attr:`SavedMap.warnings`, each prefixed with
+    ``base``. Raises MapFileError, before writing anything, on thresholds map_saver refuses,
+    a bad digit count, or output paths onto a folder or (unless ``make_parents``: then the missing
+    folders are created just before the first write) into a missing folder.
     """
     base = Path(base)
     if image_format not in ("pgm", "png"):
@@ -568,17 +440,13 @@ def save_map(
             "0 <= free < occupied <= 1 (map_saver refuses them)",
             path=base,
         )
-    if not base.parent.is_dir():
-        raise MapFileError("folder does not exist", path=base.parent)
-    report = warn
-    if report is None:
-        from mapkeeper import printer
-
-        report = printer.warn
-    for text in save_warnings(m, mode, image_format, free_thresh):
-        report(f"{base}: {text}")
+    if origin_digits is not None and not 1 <= origin_digits <= MAX_ORIGIN_DIGITS:
+        raise MapFileError(f"origin digits {origin_digits} must be 1..{MAX_ORIGIN_DIGITS}", path=base)
     image_path = base.with_name(base.name + "." + image_format)
     yaml_path = base.with_name(base.name + ".yaml")
+    for target in (image_path, yaml_path):
+        check_output_path(target, make_parents=make_parents)
+    warnings = tuple(f"{base}: {text}" for text in save_warnings(m, mode, image_format, free_thresh, occupied_thresh))
     image_bytes = encode_image(m, image_format, mode, free_thresh, occupied_thresh)
     yaml_text = format_yaml(
         image_path.name,
@@ -589,6 +457,8 @@ def save_map(
         free_thresh=free_thresh,
         origin_digits=origin_digits,
     )
+    if make_parents:
+        make_parent_folders(image_path)
     atomic_write_bytes(image_path, image_bytes)
     atomic_write_text(yaml_path, yaml_text)
-    return yaml_path, image_path
+    return SavedMap(yaml_path, image_path, warnings)

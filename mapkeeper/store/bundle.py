@@ -15,23 +15,44 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import io
 import json
+import lzma
 import os
 import secrets
 import shutil
 import tarfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from mapkeeper.errors import StoreError
-from mapkeeper.fsutil import fsync_dir, replace_atomically
-from mapkeeper.store._fs import hash_file, os_error_message, replace_symlink, utc_now
-from mapkeeper.store.core import HISTORY, MapStore
-from mapkeeper.store.version import MANIFEST, FileEntry, Version, read_manifest, verify_files
+from mapkeeper.fsutil import check_output_path, fsync_dir, make_parent_folders, replace_atomically
+from mapkeeper.mapfolder import HISTORY, META
+from mapkeeper.store._fs import free_bytes, hash_file, os_error_message, store_os_error, utc_now
+from mapkeeper.store.core import MapStore
+from mapkeeper.store.version import (
+    MANIFEST,
+    FileEntry,
+    Version,
+    check_name,
+    file_entry,
+    read_manifest,
+    verify_files,
+)
+from mapkeeper.store.writer import StoreWriter
 
-__all__ = ["BUNDLE_FORMAT", "ExportResult", "ImportResult", "export_store", "import_bundle"]
+__all__ = [
+    "BUNDLE_FORMAT",
+    "BundleIndex",
+    "ExportResult",
+    "ImportResult",
+    "export_store",
+    "import_bundle",
+    "unpack_for_reading",
+]
 
 BUNDLE_FORMAT = "mapkeeper-store-bundle/1"
 BUNDLE_INDEX = "mapkeeper-bundle.json"
@@ -69,8 +90,12 @@ def _extras(store: MapStore) -> list[Path]:
 
 
 def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportResult:
-    """Write every version plus the folder's own files into one tar at ``out`` (atomically)."""
+    """Write every version plus the folder's own files into one tar at ``out`` (atomically).
+
+    ``out``'s missing folders are created once the store has verified (the CLI's output-path rule).
+    """
     out = Path(out)
+    check_output_path(out, make_parents=True)
     with store.lock("mapkeeper export", wait_s=wait_s):
         kept = store.kept_version()
         versions = store.versions()
@@ -94,6 +119,7 @@ def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportR
             "versions": [v.stamp for v in versions],
             "extras": {p.name: dict(zip(("sha256", "size"), hash_file(p), strict=True)) for p in extras},
         }
+        make_parent_folders(out)
         tmp = out.with_name(f".{out.name}.{secrets.token_hex(3)}.tmp")
         try:
             with tarfile.open(tmp, "w", format=tarfile.PAX_FORMAT) as tar:
@@ -119,45 +145,86 @@ def export_store(store: MapStore, out: Path, *, wait_s: float = 30.0) -> ExportR
     )
 
 
-def _safe_member(m: tarfile.TarInfo, bundle: Path) -> PurePosixPath:
-    name = PurePosixPath(m.name)
-    if name.is_absolute() or ".." in name.parts or not name.parts:
-        raise StoreError(f"unsafe member {m.name!r} in the bundle", path=bundle)
-    top = name.parts[0]
-    if top not in (HISTORY, EXTRAS, BUNDLE_INDEX):
-        raise StoreError(f"unexpected member {m.name!r}: not a mapkeeper store bundle", path=bundle)
-    if not (m.isfile() or m.isdir() or m.islnk()):
-        raise StoreError(f"member {m.name!r} is neither a file, a folder nor a hard link", path=bundle)
-    return name
+def _member_path(raw: str, bundle: Path, *, file: bool) -> PurePosixPath:
+    """A member name as a path of the bundle's layout; StoreError for anything else.
+
+    Files: the index, ``history/<stamp>/<name>`` and ``extras/<name>``; folders: ``history``,
+    ``history/<stamp>`` and ``extras``. Every part is a plain name (:func:`check_name`).
+    """
+    parts = PurePosixPath(raw).parts
+    try:
+        if raw.startswith("/") or not parts or ".." in parts:
+            raise ValueError("it leaves the bundle")
+        top, rest = parts[0], parts[1:]
+        for i, part in enumerate(rest):
+            if not (top == HISTORY and i == 1 and part == MANIFEST):
+                check_name(part, "stamp" if i == 0 and top == HISTORY else "name")
+        shape = (top, len(rest), file)
+        allowed = {(BUNDLE_INDEX, 0, True), (HISTORY, 0, False), (HISTORY, 1, False), (HISTORY, 2, True)}
+        allowed |= {(EXTRAS, 0, False), (EXTRAS, 1, True)}
+        if shape not in allowed:
+            raise ValueError("not part of a mapkeeper store bundle")
+    except ValueError as exc:
+        raise StoreError(f"unexpected member {raw!r}: {exc}", path=bundle) from None
+    return PurePosixPath(*parts)
 
 
 def _unpack(bundle: Path, dest: Path) -> None:
-    """Extract by hand (regular files, folders, hard links inside the bundle only)."""
+    """Extract by hand: regular files, folders and hard links inside the bundle, each once, nothing else.
+
+    The members' sizes are summed before anything is written: a bundle claiming more than the free space
+    of the maps filesystem is refused whole, instead of filling the disk the supervisor saves to.
+    """
     try:
         with tarfile.open(bundle, "r:*") as tar:
-            for m in tar:
+            members = tar.getmembers()
+            for m in members:
+                if not (m.isfile() or m.isdir() or m.islnk()):
+                    raise StoreError(f"member {m.name!r} is neither a file, a folder nor a hard link", path=bundle)
+                _member_path(m.name, bundle, file=not m.isdir())
+                if m.islnk():
+                    _member_path(m.linkname, bundle, file=True)
+            need = sum(m.size for m in members if m.isfile())
+            if need > free_bytes(dest):
+                raise StoreError(
+                    f"the bundle unpacks to {need} bytes, more than the {free_bytes(dest)} bytes free beside the store",
+                    path=bundle,
+                )
+            for m in members:
                 _unpack_member(tar, m, bundle, dest)
-    except (tarfile.TarError, EOFError) as exc:
-        raise StoreError(f"not a readable tar: {exc}", path=bundle) from None
+    except (tarfile.TarError, EOFError, zlib.error, lzma.LZMAError) as exc:
+        raise StoreError(f"not a readable tar: {_one_line(exc)}", path=bundle) from None
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
+            raise
+        raise StoreError(f"not a readable tar: {_one_line(exc)}", path=bundle) from None
+
+
+def _one_line(exc: BaseException) -> str:
+    """tarfile's reason on one line (``file could not be opened successfully:`` lists each method below)."""
+    lines = [ln.strip(" -") for ln in str(exc).splitlines() if ln.strip()]
+    return "; ".join(lines)[:300] or type(exc).__name__
 
 
 def _unpack_member(tar: tarfile.TarFile, m: tarfile.TarInfo, bundle: Path, dest: Path) -> None:
-    rel = _safe_member(m, bundle)
+    rel = _member_path(m.name, bundle, file=not m.isdir())
     target = dest.joinpath(*rel.parts)
     if m.isdir():
         target.mkdir(parents=True, exist_ok=True)
         return
+    if os.path.lexists(target):
+        raise StoreError(f"member {m.name!r} is in the bundle twice", path=bundle)
     target.parent.mkdir(parents=True, exist_ok=True)
     if m.islnk():
-        src = PurePosixPath(m.linkname)
-        if src.is_absolute() or ".." in src.parts:
-            raise StoreError(f"unsafe hard link {m.name!r} -> {m.linkname!r}", path=bundle)
-        target.hardlink_to(dest.joinpath(*src.parts))
+        src = dest.joinpath(*_member_path(m.linkname, bundle, file=True).parts)
+        if not src.is_file() or src.is_symlink():
+            raise StoreError(f"hard link {m.name!r} -> {m.linkname!r}: no such file earlier in the bundle", path=bundle)
+        target.hardlink_to(src)
         return
     fh = tar.extractfile(m)
     if fh is None:
         raise StoreError(f"member {m.name!r} has no data", path=bundle)
-    with fh, target.open("wb") as out:
+    with fh, target.open("xb") as out:
         shutil.copyfileobj(fh, out, 1 << 20)
 
 
@@ -172,63 +239,98 @@ def import_bundle(
     bundle = Path(bundle)
     if not bundle.is_file():
         raise StoreError("no such bundle", path=bundle)
-    store._refuse_if_navigating(navigation_active, "import a bundle")
-    with store._writing("mapkeeper import"):
+    store.refuse_while_navigating(navigation_active, "import a bundle")
+    with store.writer("mapkeeper import") as w:
         work = store.meta / f"import-{secrets.token_hex(4)}"
         work.mkdir()
         try:
-            return _import(store, bundle, work, replace)
+            return _import(store, w, bundle, work, replace)
         except OSError as exc:
-            raise StoreError(f"import failed: {os_error_message(exc)}", path=bundle) from exc
+            raise store_os_error(exc, store.root, f"import of {bundle} failed, the kept map is untouched") from exc
         finally:
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportResult:
-    _unpack(bundle, work)
+@dataclass(frozen=True)
+class _Bundle:
+    """An unpacked bundle whose every checksum matched: its versions, kept stamp and extra files."""
+
+    work: Path
+    versions: list[Version]
+    kept_stamp: str
+    extras: dict[str, FileEntry]
+
+
+def _read_index(bundle: Path, work: Path, store: MapStore | None) -> tuple[str, dict[str, FileEntry]]:
+    """The kept stamp and the extras' entries of the bundle index; StoreError when it is unusable.
+
+    Every name is checked with the manifests' own rule (:func:`check_name`), and an extra must not take
+    a name the store manages or uses itself: extras are written to the top of the maps folder. Without
+    a store (reading a bundle, :func:`unpack_for_reading`) only the store's own folders are reserved:
+    the robot's graph and live names come from its spec, which a bundle alone does not carry.
+    """
+    reserved = {*(store.folder.managed_names if store is not None else ()), HISTORY, META}
     try:
         index = json.loads((work / BUNDLE_INDEX).read_text(encoding="utf-8"))
+        if not isinstance(index, dict):
+            raise ValueError(f"the index is {type(index).__name__}, not an object")
         if index.get("format") != BUNDLE_FORMAT:
             raise ValueError(f"format {index.get('format')!r}, expected {BUNDLE_FORMAT!r}")
-        kept_stamp = str(index["kept"])
-        extras = {str(n): FileEntry(str(e["sha256"]), int(e["size"])) for n, e in dict(index["extras"]).items()}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        kept_stamp = check_name(index.get("kept"), "kept")
+        raw = index.get("extras")
+        if not isinstance(raw, dict):
+            raise ValueError(f"extras: {type(raw).__name__} where an object of name -> sha256/size belongs")
+        extras: dict[str, FileEntry] = {}
+        for n, e in raw.items():
+            if check_name(n, "extras name") in reserved:
+                raise ValueError(f"extras name {n!r} is a name the store manages itself")
+            extras[n] = file_entry(e, f"extras.{n}")
+    except (OSError, ValueError, RecursionError) as exc:
         raise StoreError(f"bundle index {BUNDLE_INDEX} missing or wrong: {exc}", path=bundle) from None
+    return kept_stamp, extras
 
-    # Phase 1: check everything, touch nothing.
+
+def _checked(bundle: Path, work: Path, store: MapStore | None) -> _Bundle:
+    """Phase 1: check everything in the unpacked bundle, touch nothing; StoreError listing the problems.
+
+    Each version folder's manifest must carry the folder's stamp and plain file names of its own folder
+    (:func:`read_manifest`), and every file the bundle holds must be one its manifest or index lists.
+    """
+    kept_stamp, extras = _read_index(bundle, work, store)
     versions: list[Version] = []
     problems: list[str] = []
     hist = work / HISTORY
     for d in sorted(hist.iterdir()) if hist.is_dir() else []:
         try:
+            if not d.is_dir() or d.is_symlink():
+                raise StoreError(f"{d.name} is not a version folder", path=d)
             v = read_manifest(d)
         except StoreError as exc:
             problems.append(f"{HISTORY}/{d.name}: unreadable: {exc.message}")
             continue
         problems.extend(p.format() for p in verify_files(v, where=f"{HISTORY}/{d.name}"))
         versions.append(v)
+    listed = set(extras)
+    on_disk = {p.name for p in (work / EXTRAS).iterdir()} if (work / EXTRAS).is_dir() else set()
+    problems.extend(f"{EXTRAS}/{n}: not listed in the bundle index" for n in sorted(on_disk - listed))
     for name, entry in extras.items():
         p = work / EXTRAS / name
         if not p.is_file():
             problems.append(f"{EXTRAS}/{name}: missing")
         elif hash_file(p) != (entry.sha256, entry.size):
             problems.append(f"{EXTRAS}/{name}: corrupt: checksum differs from the bundle index")
-    by_stamp = {v.stamp: v for v in versions}
-    if kept_stamp not in by_stamp:
+    if kept_stamp not in {v.stamp for v in versions}:
         problems.append(f"the bundle's kept version {kept_stamp} is not in it")
     if problems:
         raise StoreError("refusing the bundle, nothing was changed: " + "; ".join(problems[:8]), path=bundle)
-    current = store.kept_version()
-    if current is not None and not replace:
-        raise StoreError(
-            f"the store already keeps {current.stamp} ({current.identity}); pass --replace to make the "
-            f"bundle's {kept_stamp} the kept map (the current one stays in history)",
-            path=store.root,
-        )
-    added: list[str] = []
+    return _Bundle(work, versions, kept_stamp, extras)
+
+
+def _plan(store: MapStore, b: _Bundle) -> tuple[list[str], dict[str, str]]:
+    """Which of the bundle's versions the store has already (skipped), and which need a new stamp (renamed)."""
     skipped: list[str] = []
     renamed: dict[str, str] = {}
-    for v in versions:
+    for v in b.versions:
         mine = store.history_dir / v.stamp
         if mine.exists():
             try:
@@ -242,9 +344,53 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
                 renamed[v.stamp] = f"{v.stamp}_i{n}"
                 continue
             skipped.append(v.stamp)
-    kept_stamp = renamed.get(kept_stamp, kept_stamp)
+    return skipped, renamed
+
+
+def _add_version(store: MapStore, v: Version, d: Path, stamp: str, bundle: Path) -> None:
+    """Link one checked version's files into objects/ (reusing identical ones) and move it into history."""
+    for name, entry in v.files.items():
+        f = d / name
+        obj = store.objects / entry.sha256
+        if obj.exists():
+            if f.samefile(obj):  # already linked (tar stored it as a hard link to an earlier copy)
+                continue
+            tmp = d / f".{name}.tmp"
+            tmp.hardlink_to(obj)
+            tmp.replace(f)
+        else:
+            f.chmod(0o444)
+            obj.hardlink_to(f)
+    (d / MANIFEST).chmod(0o444)
+    if stamp != v.stamp:
+        note = f"{v.note}; imported as {stamp} (was {v.stamp} in {bundle.name})".lstrip("; ")
+        dataclasses.replace(v, stamp=stamp, note=note).write_manifest(d)
+    fsync_dir(d)
+    d.rename(store.history_dir / stamp)
+
+
+def _import(store: MapStore, w: StoreWriter, bundle: Path, work: Path, replace: bool) -> ImportResult:
+    _unpack(bundle, work)
+    b = _checked(bundle, work, store)
+    _check_live(store, b, bundle)
+    current = store.kept_version()
+    if current is not None and not replace:
+        raise StoreError(
+            f"the store already keeps {current.stamp} ({current.identity}); pass --replace to make the "
+            f"bundle's {b.kept_stamp} the kept map (the current one stays in history)",
+            path=store.root,
+        )
+    skipped, renamed = _plan(store, b)
+    kept_stamp = renamed.get(b.kept_stamp, b.kept_stamp)
+    odd = [n for n in b.extras if os.path.lexists(store.root / n) and not _plain_file(store.root / n)]
+    if odd:
+        raise StoreError(
+            f"{', '.join(odd)} exist(s) in the maps folder but not as a regular file; the bundle's copy cannot "
+            "replace it (move it aside first)",
+            path=store.root,
+        )
     conflicts = [
-        n for n, e in extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
+        n for n, e in b.extras.items() if (store.root / n).is_file() and hash_file(store.root / n) != (e.sha256, e.size)
     ]
     if conflicts and not replace:
         raise StoreError(
@@ -254,51 +400,123 @@ def _import(store: MapStore, bundle: Path, work: Path, replace: bool) -> ImportR
         )
 
     # Phase 2: apply. Versions first (content-addressed), then the kept pointer, then the folder's files.
-    for v in versions:
-        if v.stamp in skipped:
-            continue
-        d = hist / v.stamp
-        for name, entry in v.files.items():
-            f = d / name
-            obj = store.objects / entry.sha256
-            if obj.exists():
-                if f.samefile(obj):  # already linked (tar stored it as a hard link to an earlier copy)
-                    continue
-                tmp = d / f".{name}.tmp"
-                tmp.hardlink_to(obj)
-                tmp.replace(f)
-            else:
-                f.chmod(0o444)
-                obj.hardlink_to(f)
-        (d / MANIFEST).chmod(0o444)
-        stamp = renamed.get(v.stamp, v.stamp)
-        if stamp != v.stamp:
-            note = f"{v.note}; imported as {stamp} (was {v.stamp} in {bundle.name})".lstrip("; ")
-            dataclasses.replace(v, stamp=stamp, note=note).write_manifest(d)
-        fsync_dir(d)
-        d.rename(store.history_dir / stamp)
-        added.append(stamp)
+    added: list[str] = []
+    for v in b.versions:
+        if v.stamp not in skipped:
+            stamp = renamed.get(v.stamp, v.stamp)
+            _add_version(store, v, work / HISTORY / v.stamp, stamp, bundle)
+            added.append(stamp)
     fsync_dir(store.objects)
     fsync_dir(store.history_dir)
-    top = max(store.versions(), key=lambda x: x.seq)
-    source = read_manifest(store.history_dir / kept_stamp)
-    if current is None and top.stamp == kept_stamp:
-        replace_symlink(store.current, f"../{HISTORY}/{kept_stamp}")
-        kept = read_manifest(store.history_dir / kept_stamp, kept=True)
-        store._sync_links(kept)
-        store._rotate()
-    else:
-        files: dict[str, tuple[Path, FileEntry | None]] = {n: (source.path / n, e) for n, e in source.files.items()}
-        kept, _ = store._commit_version(
-            files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
-        )
+    kept = _keep(store, w, kept_stamp, first=current is None, bundle=bundle)
     stamp = utc_now().strftime("%Y%m%d_%H%M%S")
-    for name in extras:
+    for name in b.extras:
         dest = store.root / name
-        src = work / EXTRAS / name
         if dest.is_file():
             if name not in conflicts:
                 continue
-            store._keep_aside(dest, f"import_{stamp}")
-        replace_atomically(src, dest)
-    return ImportResult(kept, added, skipped, sorted(extras))
+            w.keep_aside(dest, f"import_{stamp}")
+        replace_atomically(work / EXTRAS / name, dest)
+    return ImportResult(kept, added, skipped, sorted(b.extras))
+
+
+def _plain_file(p: Path) -> bool:
+    return p.is_file() and not p.is_symlink()
+
+
+def _keep(store: MapStore, w: StoreWriter, kept_stamp: str, *, first: bool, bundle: Path) -> Version:
+    """Make the bundle's kept version the store's: point at it when it is the newest of an empty store,
+    else commit it as a new version (nothing in the store is lost)."""
+    top = max(store.versions(), key=lambda x: x.seq)
+    source = read_manifest(store.history_dir / kept_stamp)
+    files, notes, stage = w.restage(source, store.live_formats)  # the live image as every save's (10.8)
+    try:
+        if first and top.stamp == kept_stamp and not notes and set(files) == set(source.files):
+            kept = read_manifest(store.history_dir / kept_stamp, kept=True)
+            w.keep_existing(kept)
+            return kept
+        kept, _ = w.commit_version(
+            files, why="import", identity=source.identity, restored_from=kept_stamp, note=f"imported from {bundle}"
+        )
+        return kept
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _check_live(store: MapStore, b: _Bundle, bundle: Path) -> None:
+    """Phase 1 too: the kept version's live image, finished as the import will finish it, must load."""
+    from mapkeeper.errors import MapFileError
+    from mapkeeper.store.images import finish_live_image, normalize_image_key
+
+    src = b.work / HISTORY / b.kept_stamp
+    yaml_name = store.folder.live_yaml_name
+    if not (src / yaml_name).is_file():
+        return
+    trial = b.work / ".live-check"
+    trial.mkdir()
+    for n in store.folder.live_names:
+        if (src / n).is_file():
+            shutil.copyfile(src / n, trial / n)
+    try:
+        finish_live_image(trial / yaml_name, normalize_image_key(trial / yaml_name, trial), store.live_formats)
+    except MapFileError as exc:
+        raise StoreError(
+            f"refusing the bundle, nothing was changed: the live image of {b.kept_stamp} does not load as "
+            f"navigation needs it: {exc.message}",
+            path=bundle,
+        ) from None
+    finally:
+        shutil.rmtree(trial, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class BundleIndex:
+    """What a bundle's index says about where and when it was made."""
+
+    path: Path
+    created: str | None
+    source: str | None
+    kept: str
+    identity: str | None
+    spec_hash: str
+    extras: list[str]
+
+
+def unpack_for_reading(bundle: Path, dest: Path) -> BundleIndex:
+    """Unpack ``bundle`` into the empty folder ``dest`` and check it exactly as :func:`import_bundle` does.
+
+    A bundle import would refuse is refused here too (StoreError listing the problems). Then ``dest`` is
+    laid out as a maps folder that a :class:`MapStore` reads without changing anything: the versions in
+    ``history/``, the extras (keepout mask, poses, ``.mapid`` sidecars) at the top and
+    ``.mapkeeper/current`` naming the bundle's kept version. Nothing outside ``dest`` is written.
+    """
+    bundle = Path(bundle)
+    if not bundle.is_file():
+        raise StoreError("no such bundle", path=bundle)
+    try:
+        _unpack(bundle, dest)
+        b = _checked(bundle, dest, None)
+        index = json.loads((dest / BUNDLE_INDEX).read_text(encoding="utf-8"))
+        for name in b.extras:
+            if PurePosixPath(name).name != name or name in ("", ".", ".."):
+                raise StoreError(f"bundle index names an extra file {name!r} that is not a plain name", path=bundle)
+            (dest / EXTRAS / name).rename(dest / name)
+        (dest / META).mkdir(exist_ok=True)
+        (dest / META / "current").symlink_to(f"../{HISTORY}/{b.kept_stamp}")
+    except OSError as exc:
+        raise StoreError(f"cannot read the bundle: {os_error_message(exc)}", path=bundle) from exc
+
+    def text(key: str) -> str | None:
+        value = index.get(key)
+        return None if value is None else str(value)
+
+    return BundleIndex(
+        path=bundle,
+        created=text("created"),
+        source=text("source"),
+        kept=b.kept_stamp,
+        identity=text("identity"),
+        spec_hash=text("spec_hash") or "",
+        extras=sorted(b.extras),
+    )

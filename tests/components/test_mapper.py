@@ -6,8 +6,11 @@ import json
 import signal
 from pathlib import Path
 
-from mapkeeper.components.mapper import preflight
-from tests.components.conftest import store_of, write_spec
+import pytest
+
+from mapkeeper.components.mapper import preflight, save_first_map
+from mapkeeper.store import GuardRefused, guards
+from tests.components.conftest import mapped_node, store_of, write_spec
 from tests.components.simctl import SimProcess, short_dir
 from tests.helpers import build_file_tree, run_cli
 
@@ -57,7 +60,7 @@ def run_mapper(tmp_path: Path, maps: Path, spec: Path) -> tuple[int, str, str]:
         for _ in range(4):
             p.run("drive 0.2 0 10", "drive 0 0.8 1.9635")
         p.run("disable", "wait 6")
-        assert p.sim()["nodes"] > 40
+        assert p.sim()["nodes"] > 20, "the async node keeps a node about every 0.36 m (shouldProcessScan + karto)"
         p.proc.send_signal(signal.SIGINT)
         code = p.proc.wait(timeout=120)
         assert p.proc.stdout is not None
@@ -81,6 +84,9 @@ def test_a_first_map_session_keeps_the_original_and_installs_the_kept_graph(tmp_
         assert (maps / f"room_20260928.{ext}").is_file()
     assert doc["posegraph_bytes"] == (maps / "room_20260928.posegraph").stat().st_size
     assert "mapping: /map received" in err
+    # --json: the prompt is an instruction for the person at the robot, a plain stderr line (not a warning)
+    assert any(ln.startswith("mapping: /map received") and "Drive the room" in ln for ln in err.splitlines())
+    assert "warning: mapping" not in err
     store = store_of(maps)
     kept = store.kept_version()
     assert kept is not None and kept.why == "first map"
@@ -95,3 +101,69 @@ def test_a_first_map_session_keeps_the_original_and_installs_the_kept_graph(tmp_
     folder = Path(doc2["folder"])
     assert folder.name.startswith("remap_") and (folder / "room_20260928.posegraph").is_file()
     assert store.kept_version() == kept
+
+
+def test_the_first_map_passes_the_same_guards_as_every_save(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """serialize_map answering 0 without writing is refused by the store's guard, and so is a new guard's case."""
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    store = store_of(maps)
+    node = mapped_node()
+    real = node.serialize_map
+    monkeypatch.setattr(node, "serialize_map", lambda filename: 0)
+    with pytest.raises(GuardRefused) as exc:
+        save_first_map(store, node)
+    assert exc.value.reason == "nothing written" and exc.value.quarantine is not None
+    assert store.kept_version() is None and not list(maps.glob("room_20260928.*")), "nothing kept"
+
+    def one_more_guard(s: guards.StagedSave) -> guards.Refusal | None:
+        return guards.Refusal("test guard", f"refuses the {s.why}") if s.why == "first map" else None
+
+    monkeypatch.setattr(node, "serialize_map", real)
+    monkeypatch.setattr(guards, "GUARDS", (*guards.GUARDS, one_more_guard))
+    with pytest.raises(GuardRefused, match=r"save refused \(test guard\): refuses the first map"):
+        save_first_map(store, node)
+    assert store.kept_version() is None and not list(maps.glob("room_20260928.*"))
+    assert len(list(store.quarantine_dir.iterdir())) == 2
+    monkeypatch.setattr(guards, "GUARDS", guards.GUARDS[:-1])
+    first = save_first_map(store, node)
+    assert first.original and first.installed and store.verify() == []
+
+
+def test_preflight_refuses_other_cmd_vel_publishers_naming_them(tmp_path: Path) -> None:
+    """Issue 10.11 (the seed's trap): a second /cmd_vel publisher latches the driver's e-stop."""
+    idle = fake_tool(tmp_path, "idle", "exit 1")
+    problems = preflight(
+        navigation_unit="rosorin-nav",
+        plugged=False,
+        cmd_vel_publishers=["/teleop_twist_keyboard", "/velocity_smoother"],
+        systemctl=str(idle),
+        pgrep=str(idle),
+    )
+    [problem] = problems
+    assert "2 other node(s) publish /cmd_vel (/teleop_twist_keyboard, /velocity_smoother)" in problem
+    assert "e-stop" in problem
+    none = preflight(navigation_unit="x", plugged=False, cmd_vel_publishers=[], systemctl=str(idle), pgrep=str(idle))
+    assert none == []
+
+
+def test_mapper_cli_refuses_when_another_node_publishes_cmd_vel(tmp_path: Path) -> None:
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    spec = write_spec(tmp_path, maps)
+    world = tmp_path / "world.json"
+    world.write_text(json.dumps({"truth": [0.0, 0.0, 0.0], "cmd_vel_publishers": ["/gamepad_teleop"]}))
+    idle = fake_tool(tmp_path, "idle", "exit 1")
+    r = run_cli(
+        "mapper",
+        "--spec",
+        spec,
+        "--sim",
+        "--sim-world",
+        world,
+        env={"MAPKEEPER_SYSTEMCTL": str(idle), "MAPKEEPER_PGREP": str(idle)},
+        timeout=60,
+    )
+    assert r.code == 1, r.err
+    assert "preflight refused" in r.err and "publish /cmd_vel (/gamepad_teleop)" in r.err
+    assert list(maps.iterdir()) == [], "nothing written"

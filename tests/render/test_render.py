@@ -15,20 +15,22 @@ import pytest
 import yaml
 
 from mapkeeper import __version__
-from mapkeeper.errors import RenderError
-from mapkeeper.render import MANIFEST, environment, render, render_generator, write_tree
+from mapkeeper.errors import RenderError, SpecError
+from mapkeeper.render import MANIFEST, RESOLVED, context, environment, render, render_generator, write_tree
 from mapkeeper.schema import LoadedSpec
-from tests.helpers import REPO, run_cli
+from tests.helpers import REPO, need_tool, run_cli
 
 RENDERED = [
     "MANIFEST.json",
     "config/keepout.yaml",
+    "config/nav2.yaml",
     "config/slam.yaml",
     "launch/nav.launch.py",
     "launch/nav_slam.launch.py",
     "launch/slam.launch.py",
     "scripts/explore_run.sh",
     "scripts/install_live_map.sh",
+    "spec.resolved.json",
     "systemd/rosorin-base.service",
     "systemd/rosorin-explore.service",
     "systemd/rosorin-mapkeeper.service",
@@ -44,7 +46,7 @@ def test_every_file_but_the_manifest_starts_with_the_header(
     seed_files: dict[str, str], seed_loaded: LoadedSpec
 ) -> None:
     for rel, text in seed_files.items():
-        if rel == MANIFEST:
+        if rel in (MANIFEST, RESOLVED):  # JSON: spec.resolved.json carries the header as its "generated" field
             continue
         lines = text.splitlines()
         first = lines[1] if lines[0].startswith("#!") else lines[0]
@@ -86,6 +88,31 @@ def test_every_yaml_parses(seed_files: dict[str, str]) -> None:
     }
     assert "local_costmap" not in keepout
     assert yaml.safe_load(seed_files["config/slam.yaml"])["slam_toolbox"]["ros__parameters"]
+
+
+def test_int_and_double_overrides_render_as_slam_toolbox_declares_them(
+    spec_with: Callable[[dict[str, Any]], LoadedSpec],
+) -> None:
+    """scan_queue_size is an int member (include/slam_toolbox/slam_toolbox_common.hpp:148): 5 stays `5`; a double
+    given as an integer is written `1.0`, since rclcpp refuses an integer for a double parameter at start."""
+    loaded = spec_with(
+        {
+            "slam": {
+                "overrides": {
+                    "scan_queue_size": {"value": 5, "reason": "slow tf"},
+                    "minimum_travel_distance": {"value": 1, "reason": "big rooms"},
+                }
+            }
+        }
+    )
+    text = render_generator("slam_yaml", context(loaded))["config/slam.yaml"]
+    assert "    scan_queue_size: 5 # rosorin: slow tf\n" in text
+    assert "    minimum_travel_distance: 1.0 # rosorin: big rooms\n" in text
+    params = yaml.safe_load(text)["slam_toolbox"]["ros__parameters"]
+    assert type(params["scan_queue_size"]) is int
+    assert type(params["minimum_travel_distance"]) is float
+    with pytest.raises(SpecError, match=r"scan_queue_size.value: declared as an integer, got a float 5.0"):
+        spec_with({"slam": {"overrides": {"scan_queue_size": {"value": 5.0, "reason": "slow tf"}}}})
 
 
 def test_render_is_deterministic_across_processes_and_folders(tmp_path: Path) -> None:
@@ -145,7 +172,18 @@ def test_render_json_lists_the_files(tmp_path: Path) -> None:
     assert r.code == 0, r.err
     doc = json.loads(r.out)
     assert sorted(doc["files"]) == RENDERED
-    assert any("only changes the Ceres solver" in w for w in doc["warnings"])
+    assert doc["warnings"] == []
+
+
+def test_the_bundled_spec_is_clean_on_every_spec_command(tmp_path: Path, seed_loaded: LoadedSpec) -> None:
+    """A newcomer's first commands on specs/rosorin.yaml print their result and not a single warning."""
+    out = tmp_path / "out"
+    for args in (("validate", "specs/rosorin.yaml"), ("render", "specs/rosorin.yaml", "--out", out)):
+        r = run_cli(*args)
+        assert (r.code, r.err) == (0, ""), args
+    r = run_cli("diff", "specs/rosorin.yaml", out)
+    assert (r.code, r.err) == (0, "")
+    assert r.out.strip().endswith(f"up to date with specs/rosorin.yaml (spec {seed_loaded.short_hash})")
 
 
 def test_diff_reports_hand_edits_missing_and_stale_files(
@@ -199,6 +237,27 @@ def test_diff_of_a_missing_folder_is_a_usage_error(tmp_path: Path) -> None:
     r = run_cli("diff", "specs/rosorin.yaml", tmp_path / "nope")
     assert r.code == 2
     assert "not a directory" in r.err
+
+
+def test_diff_reports_a_folder_or_a_fifo_where_a_file_belongs(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert run_cli("render", "specs/rosorin.yaml", "--out", out).code == 0
+    (out / "config" / "slam.yaml").unlink()
+    (out / "config" / "slam.yaml").mkdir()
+    (out / "config" / "keepout.yaml").unlink()
+    os.mkfifo(out / "config" / "keepout.yaml")  # reading it would wait for a writer for ever
+    r = run_cli("diff", "specs/rosorin.yaml", out, timeout=30)
+    assert r.code == 1, r.err
+    assert f"{out}/config/slam.yaml: is a directory; render writes a file here" in r.out
+    assert f"{out}/config/keepout.yaml: is not a regular file; render writes a file here" in r.out
+    assert "Traceback" not in r.err
+
+
+def test_schema_out_a_folder_is_a_usage_error(tmp_path: Path) -> None:
+    for args in (("schema", "--out", tmp_path), ("schema", "--check", "--out", tmp_path)):
+        r = run_cli(*args)
+        assert r.code == 2, r.err
+        assert f"{tmp_path}: is a directory" in r.err and "Traceback" not in r.err
 
 
 @pytest.mark.parametrize("command", ["validate", "render", "diff", "import", "schema"])
@@ -269,13 +328,17 @@ def test_start_up_imports_nothing_heavy(tmp_path: Path, command: str) -> None:
 
 
 def test_templates_hold_no_logic_beyond_loops_and_ifs() -> None:
+    """Loops and ifs only; a partial (``_name.j2``) shared by several templates is included as text, with the
+    one value that differs per includer named by ``with`` (the hardening of each unit, Nav2's node set)."""
     import re
 
     from mapkeeper.render import TEMPLATES
 
-    allowed = {"for", "endfor", "if", "elif", "else", "endif"}
+    allowed = {"for", "endfor", "if", "elif", "else", "endif", "include", "with", "endwith"}
     templates = sorted(TEMPLATES.rglob("*.j2"))
-    assert len(templates) == 11
+    assert len(templates) == 15
+    partials = {p.name for p in templates if p.name.startswith("_")}
+    assert partials == {"_nav2.py.j2", "_ros_env.j2", "_ros_hardening.j2"}
     for path in templates:
         tags = re.findall(r"{%-?\s*(\w+)", path.read_text(encoding="utf-8"))
         assert set(tags) <= allowed, f"{path.name}: {set(tags) - allowed}"
@@ -303,3 +366,54 @@ def test_an_unwritable_output_folder_is_a_clear_error(tmp_path: Path) -> None:
     assert r.code == 2
     assert f"error: {blocker}: cannot write" in r.err
     assert "Traceback" not in r.err
+
+
+def test_a_tree_too_long_for_the_filesystem_is_refused_before_the_first_write(tmp_path: Path) -> None:
+    """Issue 14.8: a unit name that passes validation (200 characters) under a deep --out makes the systemd
+    paths longer than PATH_MAX; render wrote config/ and launch/ first and then failed. Now nothing is written."""
+    spec = tmp_path / "robot.yaml"
+    name = "u" * 200
+    spec.write_text((REPO / "specs" / "rosorin.yaml").read_text().replace("base: rosorin-base", f"base: {name}"))
+    assert run_cli("validate", spec).code == 0
+    deep = tmp_path
+    while len(str(deep)) < 4096 - len(f"/out/systemd/{name}.service") - 20:
+        deep = deep / ("d" * 200)
+    deep.mkdir(parents=True)  # os.makedirs goes one level at a time: each call's path stays under PATH_MAX
+    out = deep / "out"
+    r = run_cli("render", spec, "--out", out)
+    assert r.code == 2, r.err
+    assert "cannot write the rendered files (nothing was written)" in r.err
+    assert f"systemd/{name}.service: " in r.err and "over PATH_MAX (4096)" in r.err
+    assert "Traceback" not in r.err
+    assert not out.exists()
+
+
+def test_a_read_only_output_folder_is_refused_before_the_first_write(tmp_path: Path) -> None:
+    """A folder this user may not write (or, as root, a read-only filesystem): nothing is written at all."""
+    out = tmp_path / "ro"
+    out.mkdir()
+    if os.geteuid() != 0:
+        out.chmod(0o555)
+        r = run_cli("render", "specs/rosorin.yaml", "--out", out / "robot")
+        out.chmod(0o755)
+        code, err = r.code, r.err
+        why = f"{out} is not writable for this user"
+    else:  # root may write any folder: a read-only tmpfs in a mount namespace of its own
+        unshare = need_tool("unshare")
+        script = (
+            f"mount -t tmpfs -o ro tmpfs {out} && {sys.executable} -m mapkeeper render specs/rosorin.yaml "
+            f"--out {out}/robot; echo rc=$?"
+        )
+        proc = subprocess.run(
+            [unshare, "--mount", "--propagation", "private", "sh", "-c", script],
+            cwd=REPO,
+            env=dict(os.environ, PYTHONPATH=str(REPO)),
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        code, err = (2 if "rc=2" in proc.stdout else -1), proc.stderr
+        why = f"{out} is on a read-only filesystem"
+    assert code == 2, err
+    assert "cannot write the rendered files (nothing was written)" in err and why in err, err
+    assert list(out.iterdir()) == []

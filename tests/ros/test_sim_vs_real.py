@@ -4,8 +4,8 @@ This module: a live kept-map node (map_and_localization_slam_toolbox_node, the C
 slam.yaml) that mapped a loop of the synthetic room (tests/ros/mapping.py); test_sim_vs_real_start.py
 has the claims about a node's start and about graphs it cannot read. Each test asserts what the real
 node does and, where the simulator models the same behaviour, that the simulator agrees. A difference
-that is the simulator's (or the rclpy backend's) to fix is a strict xfail naming it: it starts passing,
-and so fails, once fixed. The measured values are printed (``MEASURED name value``, pytest -s) and
+found here was fixed in the simulator (components, from these measurements); the tests keep the two
+in step. The measured values are printed (``MEASURED name value``, pytest -s) and
 tabulated in tests/ros/README.md.
 """
 
@@ -14,11 +14,13 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
 
 from mapkeeper.components.sim import SimParams, SimRobot, SimSlamToolbox
+from mapkeeper.components.slamview import GraphMarker, count_graph
 from tests.ros.mapping import BEAMS, LOOP, Drive, measured, run_drive
 from tests.ros.robot import RenderedRobot
 from tests.ros.rosutil import Probe, RosEnv, wait_until
@@ -54,22 +56,36 @@ def test_graph_visualization_shape(drive: Drive) -> None:
     assert len(edges[0].points) >= 2 * (len(nodes) - 1)  # at least the chain of sequential edges
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11.4: Ros2Slam.graph_size counts every marker (len(msg.markers)): DELETEALL and the two "
-    "edge LINE_LISTs make it nodes + 3; the simulator's graph_size is the node count",
-)
-def test_rclpy_backend_counts_graph_nodes_on_a_real_message(drive: Drive) -> None:
-    import threading
-    from types import SimpleNamespace
+def _as_graph_markers(msg: Any) -> list[GraphMarker]:
+    return [
+        GraphMarker(m.ns, int(m.id), int(m.type), int(m.action), float(m.color.g), len(m.points)) for m in msg.markers
+    ]
 
-    from mapkeeper.components.ros2 import Ros2Slam
 
+def test_backend_graph_count_and_simulator_markers_on_a_real_message(drive: Drive) -> None:
+    """The rclpy backend counts a real message as the node means it (slamview.count_graph: red SPHEREs
+    kept, green localization), and the simulator's graph_markers for as many nodes has its shape."""
     msg = drive.slam.next_graph()
-    state = SimpleNamespace(_markers=None, _markers_seen=threading.Condition())
-    Ros2Slam._on_markers(state, msg)  # type: ignore[arg-type]
-    assert state._markers is not None
-    assert state._markers[1] == len(node_markers(msg))
+    real = _as_graph_markers(msg)
+    count = count_graph(real)
+    nodes = node_markers(msg)
+    assert (count.nodes, count.localization, count.markers) == (
+        sum(1 for m in nodes if m.color.g == 0.0),
+        sum(1 for m in nodes if m.color.g == 1.0),
+        len(msg.markers),
+    )
+    assert count.nodes == len(nodes) > 1
+    sim = SimSlamToolbox(SimRobot())
+    while len(sim.nodes) < count.nodes:
+        sim.robot.move(0.25, 0.0, 1.0)
+        sim.process_scan()
+    sim_markers = sim.graph_markers()
+    assert sim_markers is not None
+
+    def shape(markers: list[GraphMarker]) -> list[tuple[str, int, int, float]]:
+        return [(m.ns, m.type, m.action, m.color_g) for m in markers]
+
+    assert shape(sim_markers) == shape(real)
 
 
 # ------------------------------------------------------------------------------------------ /map
@@ -172,16 +188,12 @@ def test_graph_file_sizes_against_node_count(drive: Drive, robot: RenderedRobot)
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11.4: the simulator sizes a node at 128 + 14 B/reading (.posegraph) and 64 + 8 B/reading "
-    "(.data); real 2.6.10 writes about 41 B/reading to each (360 readings: 14992 and 14679 B a node)",
-)
 def test_simulator_graph_sizes_match_the_real_ones(drive: Drive, robot: RenderedRobot) -> None:
+    """The simulator's size model (simgraph.SimParams) for the same parameters and readings."""
     real, sim = _real_sizes(drive), _sim_params(robot)
-    assert sim.grid_bytes() == pytest.approx(real["posegraph_fixed"], rel=0.25)
-    assert sim.posegraph_node_bytes() == pytest.approx(real["posegraph_node"], rel=0.25)
-    assert sim.data_node_bytes() == pytest.approx(real["data_node"], rel=0.25)
+    assert sim.grid_bytes() == pytest.approx(real["posegraph_fixed"], rel=0.02)
+    assert sim.posegraph_node_bytes() == pytest.approx(real["posegraph_node"], rel=0.05)
+    assert sim.data_node_bytes() == pytest.approx(real["data_node"], rel=0.01)
 
 
 # ------------------------------------------------------------------------------------- save_map

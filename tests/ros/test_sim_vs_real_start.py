@@ -16,6 +16,7 @@ import pytest
 
 from mapkeeper.components.backend import MatchType, Pose
 from mapkeeper.components.sim import SimRobot, SimSlamToolbox
+from mapkeeper.components.slamview import GraphCount, count_graph
 from tests.ros.drive import SyntheticRobot, waypoints_path
 from tests.ros.mapping import BEAMS, SPEED, TURN, measured, run_drive, standing
 from tests.ros.robot import RenderedRobot
@@ -169,12 +170,8 @@ def test_a_mismatched_pair_is_loaded(pairs: dict[str, Any], fresh: RealSlam) -> 
     assert after is not None and after >= int(str(pairs["mismatched_nodes"]))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11.4: the simulator refuses a .posegraph with another save's .data (SimGraphError, keeps "
-    "its scratch graph); real 2.6.10 loads the .posegraph's graph without complaint",
-)
 def test_simulator_loads_a_mismatched_pair_like_the_real_node(tmp_path: Path) -> None:
+    """The simulator with a pair mixed from its own saves: it loads the .posegraph's graph too."""
     before, after, _ = _sim_after_loading("mismatched", tmp_path)
     assert after > before
 
@@ -249,27 +246,25 @@ def test_safe_order_graph_markers_count_the_localization_buffer(
     finally:
         slam.stop()
         bot.stop()
-    sim_loaded = _sim_safe_order_graph_size(tmp_path)
-    measured("sim_safe_order_graph_size", sim_loaded)
+    kept, count = _sim_safe_order_graph_count(tmp_path)
+    measured(
+        "sim_safe_order_markers(kept,localization)", f"kept {kept}: after loading {(count.nodes, count.localization)}"
+    )
 
 
-def _sim_safe_order_graph_size(tmp: Path) -> tuple[int, int]:
-    """(kept nodes, the simulator's graph_size after the safe-order load and a scan)."""
+def _sim_safe_order_graph_count(tmp: Path) -> tuple[int, GraphCount]:
+    """(kept nodes, the simulator's graph_visualization count after the safe-order load and a scan)."""
     _, b, kept = _sim_saves(tmp)
     sim = SimSlamToolbox(SimRobot())
     sim.set_localization_mode(True)
     sim.deserialize_map(str(b), MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
     sim.process_scan()
-    size = sim.graph_size().nodes
-    assert size is not None
-    return kept, size
+    markers = sim.graph_markers()
+    assert markers is not None
+    return kept, count_graph(markers)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11.4: in localization the real graph_visualization also shows the scans of the localization "
-    "buffer (green markers, up to scan_buffer_size); the simulator's graph_size stays at the kept count",
-)
-def test_simulator_graph_size_in_localization_counts_the_buffer_like_the_real_markers(tmp_path: Path) -> None:
-    kept, size = _sim_safe_order_graph_size(tmp_path)
-    assert size == kept + 1
+def test_simulator_graph_in_localization_counts_the_buffer_like_the_real_markers(tmp_path: Path) -> None:
+    """The simulator's graph_visualization after the same safe-order load: the kept nodes red, one green."""
+    kept, count = _sim_safe_order_graph_count(tmp_path)
+    assert (count.nodes, count.localization) == (kept, 1)

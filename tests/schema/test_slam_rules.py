@@ -9,7 +9,7 @@ import pytest
 
 from mapkeeper.errors import SpecError
 from mapkeeper.schema import parse_spec
-from mapkeeper.schema.slam import check_value, resolve_slam, table
+from mapkeeper.schema.slam import check_value, table
 from tests.helpers import REPO
 from tests.schema.patching import load_patched
 
@@ -36,7 +36,7 @@ def _error(patch: dict[str, Any]) -> str:
 
 def test_seed_spec_resolves_to_the_six_changes() -> None:
     loaded = load_patched({})
-    resolved = resolve_slam(loaded.spec)
+    resolved = loaded.spec.resolved_slam
     assert [c.name for c in resolved.changes] == [
         "base_frame",
         "min_laser_range",
@@ -52,14 +52,14 @@ def test_seed_spec_resolves_to_the_six_changes() -> None:
 
 def test_int_for_a_double_becomes_a_float() -> None:
     loaded = load_patched(_override("minimum_travel_distance", 1))
-    value = resolve_slam(loaded.spec).parameters["minimum_travel_distance"]
+    value = loaded.spec.resolved_slam.parameters["minimum_travel_distance"]
     assert value == 1.0
     assert type(value) is float
 
 
 def test_int_for_a_double_in_kept_map_parameters_becomes_a_float() -> None:
     loaded = load_patched(_kept("transform_timeout", 1))
-    value = resolve_slam(loaded.spec).kept_map_parameters["transform_timeout"]
+    value = loaded.spec.resolved_slam.kept_map_parameters["transform_timeout"]
     assert type(value) is float
 
 
@@ -82,7 +82,7 @@ def test_int_array_for_a_double_array_becomes_floats() -> None:
         ("throttle_scans", 1.0, "declared as an integer, got a float"),
         ("throttle_scans", True, "declared as an integer, got a bool"),
         ("use_scan_matching", "yes", "declared as a bool"),
-        ("scan_queue_size", "1e-3", "write it with a decimal point"),
+        ("correlation_search_space_resolution", "1e-3", "write it with a decimal point"),
     ],
 )
 def test_wrong_types_are_errors(name: str, value: Any, why: str) -> None:
@@ -149,7 +149,7 @@ def test_max_laser_range_error_names_file_line_and_field() -> None:
 def test_max_laser_range_follows_the_lidar(value: float, ok: bool, why: str) -> None:
     patch = _override("max_laser_range", value)
     if ok:
-        assert resolve_slam(load_patched(patch).spec).parameters["max_laser_range"] == value
+        assert load_patched(patch).spec.resolved_slam.parameters["max_laser_range"] == value
     else:
         assert why in _error(patch)
 
@@ -161,7 +161,7 @@ def test_far_above_is_relative_for_short_lidars() -> None:
 
 def test_derived_values_come_from_the_spec() -> None:
     loaded = load_patched({"lidar": {"range_min": 0.15, "range_max": 11.0}, "slam": {"overrides": None}})
-    resolved = resolve_slam(loaded.spec)
+    resolved = loaded.spec.resolved_slam
     assert resolved.parameters["min_laser_range"] == 0.15
     assert resolved.parameters["max_laser_range"] == 11.0
     assert resolved.parameters["base_frame"] == "base_link"
@@ -182,7 +182,7 @@ def test_base_frame_not_among_the_frames_is_an_error() -> None:
 
 
 def test_a_derived_override_may_give_only_a_reason() -> None:
-    resolved = resolve_slam(load_patched({}).spec)
+    resolved = load_patched({}).spec.resolved_slam
     reasons = {c.name: c.reason for c in resolved.changes}
     assert reasons["base_frame"] == "no base_footprint frame"
 
@@ -196,12 +196,13 @@ def test_mode_localization_in_overrides_is_an_error() -> None:
     assert "does not select localization" in msg
 
 
-def test_mode_localization_in_kept_map_parameters_is_a_warning_with_line() -> None:
+def test_the_bundled_example_spec_is_clean() -> None:
+    """specs/rosorin.yaml (the seed's robot, values as the seed has them) loads without a single warning:
+    its kept-map `mode: localization` only changes the Ceres solver (solvers/ceres_solver.cpp:143-145),
+    which is what the seed wants; nothing a newcomer has to act on."""
     loaded = parse_spec(SEED, Path("specs/rosorin.yaml"))
-    [w] = [w for w in loaded.warnings if w.field == "slam.kept_map_parameters.mode"]
-    assert w.line == SEED.splitlines().index("    mode:") + 1
-    assert "only changes the Ceres solver" in w.message
-    assert "set_localization_mode" in w.message
+    assert loaded.warnings == []
+    assert loaded.spec.resolved_slam.kept_map_parameters == {"mode": "localization"}
 
 
 def test_map_start_at_dock_with_the_localization_node_is_an_error() -> None:
@@ -217,6 +218,16 @@ def test_map_start_at_dock_with_the_localization_node_is_an_error() -> None:
 
 def test_map_start_at_dock_is_ignored_in_the_safe_order() -> None:
     assert "ignored without map_file_name" in _error(_kept("map_start_at_dock", True))
+
+
+def test_map_start_at_dock_never_takes_effect_in_the_seed_order() -> None:
+    """nav.launch.py (seed order) always passes map_start_pose, which 2.6.10 reads before map_start_at_dock
+    (src/slam_toolbox_common.cpp:341-357): the dock setting could never act, so it is refused."""
+    patch = _kept("map_start_at_dock", True)
+    patch["slam"]["start_order"] = "seed"
+    msg = _error(patch)
+    assert "slam.kept_map_parameters.map_start_at_dock: map_start_at_dock never takes effect" in msg
+    assert "slam_toolbox_common.cpp:336-360" in msg
 
 
 def test_launch_only_parameters_are_refused_in_slam_yaml_and_kept_parameters() -> None:
