@@ -261,6 +261,9 @@ class Runner:
                 "`mapkeeper mapper`, or install one with `mapkeeper maps install-first`)",
             )
         try:
+            damaged = self._kept_damage()
+            if damaged:
+                return LoadResult(self.source.clock(), False, damaged)
             # under the store lock: a restore swapping the pair between the node's two opens would
             # hand it a mixed pair
             self.store_calls += 1
@@ -271,6 +274,28 @@ class Runner:
         except OSError as exc:
             return LoadResult(self.source.clock(), False, f"the map store: {_os_error(exc)}")
         return LoadResult(self.source.clock(), True)
+
+    def _kept_damage(self) -> str:
+        """Why the kept pair must not be loaded ("" when it is whole, repairing it from history first).
+
+        slam_toolbox 2.6.10 must never be handed a damaged graph: when serialization::read fails
+        (serialization.hpp:73, e.g. a truncated .posegraph) deserializePoseGraphCallback returns at
+        slam_toolbox_common.cpp:809-812 and the half-read Mapper and Dataset of lines 806-807 are
+        destroyed, which crashes the node with a segmentation fault more often than not (measured:
+        tests/ros/test_sim_vs_real_start.py); respawned, it would crash again at every load. A kept pair
+        that differs from its history version (a write-through, a dangling link, a lost ``current``) is
+        first made whole from the store's own verified history, as every writer does.
+        """
+        if not self.store.kept_problems():
+            return ""
+        self.store_calls += 1
+        for note in self.store.repair_kept("supervisor (repair before loading)"):
+            log.warning("%s", note)
+        left = self.store.kept_problems()
+        if left:
+            return "the kept map is not whole, not loaded: " + "; ".join(p.format() for p in left)
+        log.warning("the kept map was not whole; made again from history before loading it")
+        return ""
 
     def _save(self, a: Save) -> SaveResult:
         """serialize_map + save_map into the store's staging folder, then commit (verify + guards).

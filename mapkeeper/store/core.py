@@ -374,6 +374,18 @@ class MapStore:
                 path=self.root,
             )
 
+    def repair_kept(self, owner: str) -> list[str]:
+        """Make the kept names whole again from the store's own verified history; what was done.
+
+        The same recovery every writer runs first (a lost ``current``, a write-through, a dangling link:
+        :meth:`StoreWriter.recover`), for a reader that must not open a damaged pair: the supervisor,
+        before slam_toolbox loads the kept graph. Raises StoreLocked when a writer holds the store.
+        """
+        start = len(self.warnings)
+        with self.writer(owner):
+            pass
+        return self.warnings[start:]
+
     # ------------------------------------------------------------ tidying
     def tidy_wait(self) -> None:
         """Wait until the background freeing of rotated-out versions is done (tests, benchmarks, exit)."""

@@ -244,3 +244,25 @@ def test_a_load_waits_for_the_store_lock_a_bounded_time(maps_dir: Path, monkeypa
     threading.Timer(0.3, held.close).start()
     rig2.run("wait 1")
     assert rig2.node.calls.count("deserialize_map") == 1 and rig2.settled()["mapping"] is True
+
+
+def test_a_kept_graph_written_through_is_made_whole_from_history_before_loading(maps_dir: Path) -> None:
+    """A truncated .posegraph at the kept name (an operator's `sudo cp` cut short, as root) is never handed to
+    slam_toolbox: the real 2.6.10 node segfaults on it (runner._kept_damage; tests/ros/test_sim_vs_real_start.py).
+    The supervisor makes the kept pair again from the intact history version first, then loads that."""
+    kept = store_of(maps_dir).kept_version()
+    assert kept is not None
+    graph = maps_dir / "room.posegraph"
+    whole = graph.read_bytes()
+    target = graph.resolve()
+    target.chmod(0o644)  # what root's write does regardless of the 0444 mode
+    target.write_bytes(whole[: len(whole) // 2])
+    assert store_of(maps_dir).kept_problems(), "the write-through is seen"
+    rig = Rig(maps_dir)
+    rig.run("wait 2")
+    assert rig.node.calls.count("deserialize_map") == 1
+    assert not any("failed to load" in line for line in rig.node.logs), rig.node.logs
+    assert graph.read_bytes() == whole
+    assert rig.store.kept_problems() == []
+    assert rig.store.kept_version() == kept
+    assert len(rig.node.nodes) >= len(read_graph(maps_dir / "room", SimParams()).nodes), "the whole kept graph loaded"

@@ -8,25 +8,22 @@
 - /map is offered TRANSIENT_LOCAL + RELIABLE (slam_toolbox_common.cpp: sst_ with
   QoS(KeepLast(1)).transient_local().reliable()), the pose VOLATILE (pose_pub_ with depth 10) and
   graph_visualization exists (loop_closure_assistant.cpp marker_publisher_, QoS(1));
-- every rendered *.launch.py (whatever the render produces) starts under ``ros2 launch``: no process
-  dies, every Node it creates joins the graph, every lifecycle node it starts becomes active, and its
-  slam_toolbox node has the launch file's parameters.
+
+Every rendered launch file under ``ros2 launch``, deployed as the deploy puts it (Nav2, the keepout
+servers, the parameters of every node, QoS), is test_rendered_launch.py's; the real KeepoutFilter is
+test_keepout_real.py's.
 """
 
 from __future__ import annotations
 
-import functools
 import math
-import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
 
 from tests.ros.drive import SyntheticRobot
-from tests.ros.nav import is_active
-from tests.ros.robot import RenderedRobot, expected_parameters, launch_nodes
+from tests.ros.robot import RenderedRobot
 from tests.ros.rosutil import Probe, RosEnv, parameter_python_value, wait_until
 from tests.ros.slam import NODE, RealSlam
 
@@ -118,81 +115,3 @@ def test_kept_map_node_services_and_qos(slam_node: RealSlam, probe: Probe) -> No
     (graph_pub,) = probe.wait_publisher("/slam_toolbox/graph_visualization")
     assert probe.topics()["/slam_toolbox/graph_visualization"] == ["visualization_msgs/msg/MarkerArray"]
     assert graph_pub.qos_profile.durability == DurabilityPolicy.VOLATILE
-
-
-def _pose_qos_problems(probe: Probe, node_name: str, topic: str) -> list[str]:
-    """The pose must be offered VOLATILE (a TRANSIENT_LOCAL subscriber would never match: ros2.py)."""
-    from rclpy.qos import DurabilityPolicy
-
-    pubs = [i for i in probe.node.get_publishers_info_by_topic(topic) if i.node_name == node_name]
-    if not pubs:
-        return [f"{node_name} publishes no {topic}"]
-    return [
-        f"{topic} offered {i.qos_profile.durability}"
-        for i in pubs
-        if i.qos_profile.durability != DurabilityPolicy.VOLATILE
-    ]
-
-
-def check_launch(ros: RosEnv, probe: Probe, robot: RenderedRobot, launch: Path) -> list[str]:
-    """Start one rendered launch file with the synthetic robot standing; what went wrong (empty when
-    it came up as rendered)."""
-    from visualization_msgs.msg import MarkerArray
-
-    nodes = launch_nodes(robot, launch)
-    if not nodes:
-        return ["creates no Node"]
-    before = probe.graph_nodes()
-    bot = SyntheticRobot(probe.node, lambda _t: (0.3, 0.0, math.pi / 2))
-    graph = probe.subscribe(MarkerArray, f"{NODE}/graph_visualization", 10)
-    proc = ros.start(["ros2", "launch", launch], launch.stem, env=robot.env(ros.env))
-    problems: list[str] = []
-    try:
-        want = {n.fqn for n in nodes}
-        try:
-            wait_until(lambda: want <= probe.graph_nodes(), 40, f"nodes {sorted(want)}")
-        except AssertionError as exc:
-            problems.append(f"{exc} (present: {sorted(probe.graph_nodes() - before)})")
-        if any(n.package == "slam_toolbox" for n in nodes):
-            graph.wait(1, timeout=40, what="graph_visualization (the first scan processed)")
-        time.sleep(SETTLE_S)
-        log = proc.log()
-        if "process has died" in log:
-            problems.append("a process died: " + " | ".join(line for line in log.splitlines() if "died" in line))
-        if not proc.alive():
-            problems.append(f"ros2 launch exited {proc.popen.returncode}")
-        for node in nodes:
-            if probe.offers(node.fqn, "get_state"):
-                wait_until(functools.partial(is_active, probe, node.fqn), 30, f"{node.fqn} active")
-            if node.package == "slam_toolbox":
-                problems += [
-                    f"{node.fqn} {p}"
-                    for p in parameter_mismatches(probe.parameters(node.fqn), expected_parameters(node), log)
-                ]
-                for name in SLAM_SERVICES:
-                    if not probe.offers(node.fqn, name):
-                        problems.append(f"{node.fqn} does not serve {node.fqn}/{name}")
-                problems += _pose_qos_problems(probe, node.name, dict(node.remappings).get("pose", "/pose"))
-    except AssertionError as exc:
-        problems.append(str(exc))
-    finally:
-        proc.stop()
-        graph.unsubscribe()
-        bot.stop()
-        probe.wait_gone({n.fqn for n in nodes})
-    return problems
-
-
-def test_every_rendered_launch_file_comes_up(ros: RosEnv, probe: Probe, robot: RenderedRobot) -> None:
-    files = robot.launch_files()
-    assert files, "the render has no launch files"
-    results = {f.name: check_launch(ros, probe, robot, f) for f in files}
-    assert {name: p for name, p in results.items() if p} == {}
-
-
-def test_the_kept_map_launch_starts_the_keepout_servers_when_the_mask_exists(
-    ros_env: RosEnv, robot: RenderedRobot
-) -> None:
-    """The render's kept-map launch file (nav.launch.py) includes the keepout servers here (mask present)."""
-    names = {n.name for f in robot.launch_files() for n in launch_nodes(robot, f)}
-    assert {"filter_mask_server", "costmap_filter_info_server"} <= names

@@ -133,25 +133,51 @@ def _sim_after_loading(kind: str, tmp: Path) -> tuple[int, int, str]:
     return before, len(sim.nodes), sim.mode
 
 
-@pytest.mark.parametrize("kind", ["missing", "truncated"])
-def test_failed_deserialize_keeps_the_scratch_graph(
-    kind: str, pairs: dict[str, Any], fresh: RealSlam, tmp_path: Path
+def test_deserialize_of_a_missing_pair_keeps_the_scratch_graph(
+    pairs: dict[str, Any], fresh: RealSlam, tmp_path: Path
 ) -> None:
-    """sim: a pair the node cannot read is only logged; the node keeps mapping on its scratch graph.
+    """sim: a pair the node cannot open is only logged; the node keeps mapping on its scratch graph.
 
     slam_toolbox_common.cpp deserializePoseGraphCallback: serialization::read fails (serialization.hpp:
-    no .posegraph, or a boost archive_exception) -> logged, `return true`, the running mapper stays.
+    no .posegraph) -> logged, `return true` (809-812), the running mapper stays.
     """
     before = fresh.node_count()
-    fresh.deserialize(pairs[kind], MatchType.LOCALIZE_AT_POSE, (0.0, 0.0, 0.0))
+    fresh.deserialize(pairs["missing"], MatchType.LOCALIZE_AT_POSE, (0.0, 0.0, 0.0))
     time.sleep(1.0)
     alive = fresh.proc.alive()
     after = fresh.node_count() if alive else None
-    measured(f"deserialize_{kind}", f"alive={alive} nodes {before} -> {after}")
+    measured("deserialize_missing", f"alive={alive} nodes {before} -> {after}")
     assert alive, fresh.proc.log()[-2000:]
     assert after == before
     assert fresh.has_service("save_map"), "still in mapping"
-    assert _sim_after_loading(kind, tmp_path) == (1, 1, "mapping")
+    assert _sim_after_loading("missing", tmp_path) == (1, 1, "mapping")
+
+
+def test_deserialize_of_a_truncated_pair_is_refused_and_may_kill_the_node(
+    pairs: dict[str, Any], fresh: RealSlam
+) -> None:
+    """A .posegraph cut in half: boost throws "input stream error" (serialization.hpp:73), the callback
+    logs it and returns at slam_toolbox_common.cpp:809-812, and the half-read Mapper and Dataset made at
+    806-807 are destroyed there, which segfaults the node in most runs measured here (3 of 4) (the
+    service then never answers). Either way nothing of the pair is loaded; this is why the supervisor
+    never hands the node a kept pair that differs from its history (runner._kept_damage, tested in
+    tests/components/test_runner.py), and the store's guards never keep a pair they could not verify.
+    """
+    before = fresh.node_count()
+    try:
+        fresh.deserialize(pairs["truncated"], MatchType.LOCALIZE_AT_POSE, (0.0, 0.0, 0.0))
+        answered = True
+    except AssertionError:
+        answered = False
+    time.sleep(1.0)
+    log = fresh.proc.log()
+    alive = fresh.proc.alive()
+    measured("deserialize_truncated", f"answered={answered} alive={alive}")
+    assert "Failed to read file: Exception: input stream error" in log, log[-2000:]
+    if alive:
+        assert answered and fresh.node_count() == before and fresh.has_service("save_map"), "kept its scratch graph"
+    else:
+        assert "Segmentation fault" in log or "died" in log, log[-2000:]
 
 
 def test_a_mismatched_pair_is_loaded(pairs: dict[str, Any], fresh: RealSlam) -> None:
