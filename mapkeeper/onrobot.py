@@ -21,7 +21,16 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from mapkeeper.schema import LoadedSpec
 
-__all__ = ["GENERATED_MARK", "ON_ROBOT", "RESOLVED", "install_plan", "launch_opens", "resolved_spec"]
+__all__ = [
+    "GENERATED_MARK",
+    "ON_ROBOT",
+    "RESOLVED",
+    "install_plan",
+    "launch_files",
+    "launch_opens",
+    "package_dir",
+    "resolved_spec",
+]
 
 RESOLVED = "spec.resolved.json"
 """The resolved spec's file name in a render folder (beside MANIFEST.json)."""
@@ -57,21 +66,36 @@ def _share_dir(workspace: str, package: str) -> str:
     return f"{workspace}/install/{package}/share/{package}"
 
 
-def launch_opens(ctx: Mapping[str, Any]) -> list[str]:
-    """Every path the rendered launch files open whenever they start, as absolute on-robot paths.
+def package_dir(workspace: str, package: str) -> str:
+    """The robot package's source folder, where the deploy puts the rendered config/ and launch/.
 
-    The deploy checks that each exists after the workspace is rebuilt: a config file reaches the share
-    folder only if the package's setup.py installs it. Files the launch files look for first (the
-    keepout mask, the pose files: ``os.path.exists`` / ``try``) are left out. tests/playbooks/
-    test_resolved_spec.py runs the rendered launch files and fails when this list and what they open
-    disagree, so a template that opens another file must be matched here.
+    The rendered launch files and units name their files there by absolute path (render's ``paths``), so
+    what the package's setup.py installs into the share folder does not matter to them.
     """
-    robot = ctx["robot"]
-    share = _share_dir(robot.workspace, robot.package)
-    opens = [f"{share}/config/slam.yaml"]
-    if ctx["keepout"].enabled:
-        opens.append(f"{share}/config/keepout.yaml")
-    return opens
+    return f"{workspace}/src/{package}"
+
+
+def launch_files(ctx: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per rendered launch file: its path on the robot and every path it opens whenever it starts.
+
+    Files in the maps folder that a launch file only looks for first (the keepout mask and its identity,
+    the kept version's manifest, the pose files: ``os.path.exists`` / ``try``) are not listed. render
+    records what each template opens (``ctx["launch_opens"]``); tests/playbooks/test_resolved_spec.py runs
+    the rendered launch files and fails when this and what they open disagree.
+    """
+    return {
+        rel: {"path": ctx["paths"]["launch"][rel.split("/", 1)[1]], "opens": list(opens)}
+        for rel, opens in sorted(ctx["launch_opens"].items())
+    }
+
+
+def launch_opens(ctx: Mapping[str, Any]) -> list[str]:
+    """Every path any rendered launch file opens (:func:`launch_files`), each once: what the deploy checks
+    exists on the robot after a deploy, before anything restarts."""
+    seen: dict[str, None] = {}
+    for entry in launch_files(ctx).values():
+        seen.update(dict.fromkeys(entry["opens"]))
+    return list(seen)
 
 
 def _entry(rel: str, dest: str, owner: str, *, mode: str, kind: str, digest: str, backup: bool) -> dict[str, Any]:
@@ -99,7 +123,7 @@ def install_plan(ctx: Mapping[str, Any], files: Mapping[str, str]) -> list[dict[
     """
     robot = ctx["robot"]
     user = robot.user
-    package_dir = f"{robot.workspace}/src/{robot.package}"
+    package = package_dir(robot.workspace, robot.package)
     setup_dir = ctx["paths"]["setup_dir"]
     staged: list[dict[str, Any]] = []
     placed: list[dict[str, Any]] = []
@@ -107,7 +131,7 @@ def install_plan(ctx: Mapping[str, Any], files: Mapping[str, str]) -> list[dict[
         digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
         top, name = rel.split("/", 1)[0], PurePosixPath(rel).name
         if top in {"config", "launch"}:
-            dest, owner, mode, kind = f"{package_dir}/{rel}", user, _USER_FILE, "ros"
+            dest, owner, mode, kind = f"{package}/{rel}", user, _USER_FILE, "ros"
         elif top == "scripts":
             dest, owner, mode, kind = f"{setup_dir}/{name}", user, _USER_SCRIPT, "script"
         elif top == "systemd":
@@ -142,11 +166,12 @@ def resolved_spec(loaded: LoadedSpec, ctx: Mapping[str, Any], files: Mapping[str
             **ON_ROBOT,
             "spec": paths["spec"],
             "setup_dir": paths["setup_dir"],
-            "package_dir": f"{robot.workspace}/src/{robot.package}",
+            "package_dir": package_dir(robot.workspace, robot.package),
             "share_dir": _share_dir(robot.workspace, robot.package),
         },
         "names": dict(ctx["names"]),  # the map folder's names, from their owner (mapkeeper.mapfolder)
         "install": install_plan(ctx, files),
+        "launch_files": launch_files(ctx),
         "launch_opens": launch_opens(ctx),
     }
     return json.dumps(doc, indent=2, sort_keys=True) + "\n"

@@ -101,6 +101,8 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     use_sim = sim or spec.services.supervisor_backend == "sim"
     backend_class = None if use_sim else _ros2_backend()
     store = _store(loaded)
+    # held for the process's life: a second supervisor on this folder exits 2 naming this one (issue 14.2)
+    claim = store.claim_supervisor()
     folder = store.folder
     maps_dir = folder.root
     pose, source_name = start_pose(
@@ -167,6 +169,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
         return runner.run(Boot(runner.source.clock(), pose, source_name, kept))
     finally:
         source_close()
+        claim.release()
         log.info("mapkeeper supervise: stopped")
 
 

@@ -8,9 +8,11 @@ point (:class:`~mapkeeper.store.writer.StoreWriter`). Every save goes this way, 
 
 from __future__ import annotations
 
+import contextlib
 import secrets
 import shutil
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, NoReturn
@@ -18,9 +20,9 @@ from typing import TYPE_CHECKING, NoReturn
 from mapkeeper.errors import StoreError
 from mapkeeper.fsutil import fsync_dir
 from mapkeeper.mapfolder import graph_files
-from mapkeeper.store._fs import Digests, hash_file, os_error_message
+from mapkeeper.store._fs import Digests, hash_file, store_os_error
 from mapkeeper.store.guards import Refusal, StagedSave, first_refusal
-from mapkeeper.store.images import convert_image, stage_image
+from mapkeeper.store.images import stage_image
 from mapkeeper.store.version import Version
 from mapkeeper.store.writer import StoreWriter
 
@@ -69,6 +71,10 @@ class SaveTransaction:
         self._on_close = on_close
         self._open = True
         self._verified: tuple[dict[str, Path], Digests | None] | None = None
+        self._kept_copy: Future[Path] | None = None
+        self.notes: list[str] = []
+        self._saver_image: Path | None = None
+        """What the store changed in the staged live image (map_saver's traps), for the caller to log."""
 
     def __enter__(self) -> SaveTransaction:
         return self
@@ -90,6 +96,7 @@ class SaveTransaction:
         try:
             if self._verified is not None and self._verified[1] is not None:
                 self._verified[1].wait()
+            self._drop_kept_copy()
             shutil.rmtree(self.folder, ignore_errors=True)
         finally:
             self._close()
@@ -108,6 +115,7 @@ class SaveTransaction:
             policy=self._guard,
             driven_m=driven_m,
             turned_rad=turned_rad,
+            live_formats=self._live_formats,
         )
 
     def verify(self, *, driven_m: float = 0.0, turned_rad: float = 0.0) -> dict[str, Path]:
@@ -142,20 +150,26 @@ class SaveTransaction:
             self._close()  # a bug or an interrupt: the next writer cleans the staging folder up
             raise
         self._verified = (files, prehashed)
+        self._kept_copy = self.writer.tidier.pool.submit(self.writer.checkout.prepare, files)
         return files
 
+    def _drop_kept_copy(self) -> None:
+        """Wait for the kept copy being made for this save and delete it (the save was not kept)."""
+        future, self._kept_copy = self._kept_copy, None
+        if future is None:
+            return
+        with contextlib.suppress(Exception):  # a failed copy removed itself; the save's own error is what counts
+            shutil.rmtree(future.result(), ignore_errors=True)
+
     def _files(self, save: StagedSave) -> dict[str, Path]:
-        """The version's files: the pair, and the image YAML, its image and every other live format."""
+        """The version's files: the pair, and the finished live image (its YAML and every live format)."""
         files = {p.name: p for p in save.graph}
         if not save.image_yaml.is_file():
             return files  # a first map kept as its pose graph only (the image guard allowed it)
-        files[save.image_yaml.name] = save.image_yaml
-        files[save.image.name] = save.image
-        for fmt in self._live_formats:
-            other = self.image_base.with_suffix(f".{fmt}")
-            if not other.exists():
-                convert_image(save.image, other)
-            files[other.name] = other
+        live, notes = save.live
+        self.notes.extend(notes)
+        self._saver_image = save.image
+        files.update(live)
         return files
 
     def _refuse(self, r: Refusal, driven_m: float, turned_rad: float) -> NoReturn:
@@ -175,12 +189,11 @@ class SaveTransaction:
         try:
             if prehashed:
                 prehashed.wait()
+            self._drop_kept_copy()
             shutil.rmtree(self.folder, ignore_errors=True)
         finally:
             self._close()
-        raise StoreError(
-            f"save failed, the kept map is untouched: {os_error_message(exc)}", path=self.writer.folder.root
-        ) from exc
+        raise store_os_error(exc, self.writer.folder.root, "save failed, the kept map is untouched") from exc
 
     def export_as(self, dest: Path, name: str) -> list[Path]:
         """Copy the verified files out as ``dest/<name>.*`` (the pair, the YAML and the image map_saver wrote).
@@ -195,7 +208,7 @@ class SaveTransaction:
         out: list[Path] = []
         yaml_path = self.image_base.with_suffix(".yaml")
         if yaml_path.name in files:
-            stage_image(yaml_path, dest / name)
+            stage_image(yaml_path, dest / name, image=self._saver_image)  # the image map_saver wrote
             out.append(dest / f"{name}.yaml")
         for src_name, dest_name in reversed(list(zip(names.graph_names, graph_files(name), strict=True))):
             target = dest / dest_name
@@ -222,7 +235,9 @@ class SaveTransaction:
                 turned_rad=turned_rad,
                 note=self._note,
                 prehashed=prehashed,
+                kept_copy=self._kept_copy,
             )
+            self._kept_copy = None  # installed (or removed again by commit_version on its failure)
         except OSError as exc:
             self._fail(exc, prehashed)
         except BaseException:

@@ -39,7 +39,8 @@ def _launch_opens(lab: LabControl, robot: str) -> list[str]:
     """What the robot's rendered launch files open (spec.resolved.json, render output on the controller)."""
     doc = json.loads((RENDER_CACHE / robot / "spec.resolved.json").read_text(encoding="utf-8"))
     opens: list[str] = doc["launch_opens"]
-    assert opens and all(p.startswith(f"/home/{lab.lab.robot(robot).user}/ros2_ws/install/") for p in opens)
+    # absolute paths in the package folder the deploy writes, not the share folder setup.py fills (issue 10.3)
+    assert opens and all(p.startswith(f"/home/{lab.lab.robot(robot).user}/ros2_ws/src/") for p in opens)
     return opens
 
 
@@ -229,28 +230,26 @@ def test_keepout_installs_a_checked_mask_under_the_live_name(lab: LabControl) ->
     assert lab.out("robot1", "ls -A /home/lab1/.cache/mapkeeper") == ""
 
 
-def test_a_package_that_does_not_install_a_launch_path_fails_naming_it(lab: LabControl) -> None:
+def test_every_launch_path_exists_whatever_the_packages_setup_py_installs(lab: LabControl) -> None:
+    """Issue 10.3: config/keepout.yaml reached the share folder only if setup.py installed config/*. The rendered
+    launch files and units name their files by absolute path in the package folder the deploy writes, so a
+    setup.py that installs only config/slam.yaml (the seed's, chapter 11) changes nothing."""
     setup_py = f"{_package(5)}/setup.py"
     own = lab.out("robot5", f"cat {setup_py}")
-    # the seed's setup.py (chapter 11) installs launch/*.launch.py and config/slam.yaml only
     explicit = own.replace("glob('config/*.yaml')", "['config/slam.yaml']")
     assert explicit != own
     lab.out("robot5", f"cat > {setup_py} <<'EOF'\n{explicit}\nEOF")
-    r = lab.play("deploy.yml", limit="robot5")
-    keepout = f"/home/lab5/ros2_ws/install/{PACKAGE}/share/{PACKAGE}/config/keepout.yaml"
-    assert r.rc != 0 and r.failed("robot5") == 1, r.out[-4000:]
-    assert f"the launch files open {keepout}, which is not there" in r.out
-    assert lab.out("robot5", f"systemctl is-active {SERVICES[1]} || true") != "active", "navigation started anyway"
-    pending = lab.out("robot5", f"cat {ON_ROBOT['restart_pending']}").split()
-    assert sorted(pending) == sorted(f"{s}.service" for s in SERVICES), "the restarts due are remembered"
-
-    lab.out("robot5", f"cat > {setup_py} <<'EOF'\n{own}\nEOF")
-    # the rendered files are on the robot already; the missing path alone makes the next deploy rebuild
-    fixed = lab.play("deploy.yml", limit="robot5")
-    assert fixed.rc == 0, fixed.out[-4000:]
-    _assert_launch_paths_present(lab, "robot5")
-    _units_active(lab, "robot5")
-    lab.out("robot5", f"test ! -e {ON_ROBOT['restart_pending']}")
+    try:
+        r = lab.play("deploy.yml", limit="robot5")
+        assert r.rc == 0, r.out[-4000:]
+        share_keepout = f"/home/lab5/ros2_ws/install/{PACKAGE}/share/{PACKAGE}/config/keepout.yaml"
+        assert lab.out("robot5", f"test -e {share_keepout} && echo installed || echo absent") == "absent"
+        _assert_launch_paths_present(lab, "robot5")
+        assert f"{_package(5)}/config/keepout.yaml" in _launch_opens(lab, "robot5")
+        _units_active(lab, "robot5")
+        lab.out("robot5", f"test ! -e {ON_ROBOT['restart_pending']}")
+    finally:
+        lab.out("robot5", f"cat > {setup_py} <<'EOF'\n{own}\nEOF")
 
 
 def test_fleet_of_five_with_forks_5(lab: LabControl) -> None:
@@ -300,6 +299,8 @@ def test_backup_lands_in_a_dated_folder_with_its_checksum(lab: LabControl, backu
     assert backup.parent.parent.name.endswith("Z") and len(backup.parent.parent.name) == 16
     info = json.loads((backup.parent / "export.json").read_text(encoding="utf-8"))
     assert info["robot"] == "robot1" and info["kept"]
+    page = (backup.parent / "report.html").read_text(encoding="utf-8")  # maps report --from-bundle
+    assert page.startswith("<!DOCTYPE html>") and "(backup bundle)" in page and f'data-stamp="{info["kept"]}"' in page
     assert lab.out("robot1", "ls -A /home/lab1/.cache/mapkeeper") == ""
 
 

@@ -14,7 +14,8 @@ Each case runs `mapkeeper.cli.main` in-process (a traceback there is an exceptio
 a per-case alarm (a hang raises a BaseException no ``except Exception`` can swallow). A refusal
 (exit 2) must be one ``error:`` line and leave nothing written; ``--json`` output must be one JSON
 document. The cases are fixed (derandomized) so CI is stable; MAPKEEPER_FUZZ_RANDOM=1 explores new
-ones and MAPKEEPER_FUZZ_SCALE=N runs N times as many. The number of cases tried is printed at the end.
+ones, MAPKEEPER_FUZZ_SCALE=N runs N times as many and MAPKEEPER_FUZZ_EXAMPLES=N exactly N per test.
+The number of cases tried is printed at the end.
 """
 
 from __future__ import annotations
@@ -39,19 +40,21 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from mapkeeper.cli import main
+from tests.fuzz.forked import print_cases
 from tests.helpers import SHARED
 
 pytestmark = pytest.mark.fuzz
 
 CASE_TIMEOUT_S = 30.0  # one bag check of these small bags takes well under a second
 SCALE = max(1, int(os.environ.get("MAPKEEPER_FUZZ_SCALE", "1")))
+EXAMPLES = int(os.environ.get("MAPKEEPER_FUZZ_EXAMPLES", "0"))  # per test, as the other fuzz suites take it
 RANDOM = os.environ.get("MAPKEEPER_FUZZ_RANDOM", "") not in ("", "0")
 TRIED: Counter[str] = Counter()
 
 
 def _settings(examples: int) -> settings:
     return settings(
-        max_examples=examples * SCALE,
+        max_examples=EXAMPLES or examples * SCALE,
         deadline=None,
         database=None,
         derandomize=not RANDOM,
@@ -99,11 +102,7 @@ def real_bytes() -> dict[str, bytes]:
 def _report_cases(request: pytest.FixtureRequest) -> Iterator[None]:
     """Print how many cases ran (past pytest's capture, so it shows in every run)."""
     yield
-    total = sum(TRIED.values())
-    text = f"bag fuzz: {total} cases tried ({', '.join(f'{k} {v}' for k, v in sorted(TRIED.items()))})"
-    capture = request.config.pluginmanager.getplugin("capturemanager")
-    with capture.global_and_fixture_disabled() if capture is not None else contextlib.nullcontext():
-        print(f"\n{text}")
+    print_cases(request, "bag fuzz", TRIED)
 
 
 class CaseHang(BaseException):
