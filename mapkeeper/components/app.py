@@ -27,6 +27,7 @@ from mapkeeper.components.supervisor import Boot, Policy, Supervisor
 from mapkeeper.components.units import navigation_probe
 from mapkeeper.errors import CheckFailed, UsageError
 from mapkeeper.mapfolder import graph_files
+from mapkeeper.onrobot import package_dir
 from mapkeeper.schema.loader import LoadedSpec
 from mapkeeper.store import MapStore
 
@@ -230,7 +231,12 @@ def _first_map_ros2(
     pgrep: str,
     wait_s: float,
 ) -> FirstMap:
-    """On the robot: ros2 launch <package> slam.launch.py, our rclpy client beside it."""
+    """On the robot: ``ros2 launch <workspace>/src/<package>/launch/slam.launch.py``, our rclpy client beside it.
+
+    The launch file by its path, where the deploy puts it (:func:`mapkeeper.onrobot.package_dir`), as the
+    navigation unit runs nav.launch.py: it opens slam.yaml there by absolute path too, so the session does
+    not depend on what the package's colcon install holds.
+    """
     import subprocess
 
     from mapkeeper.components.supervisor import DriverState
@@ -263,7 +269,8 @@ def _first_map_ros2(
         if problems:
             raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))
         # the foreground child gets our SIGINT too; we stop it by PID afterwards either way
-        launch = subprocess.Popen(["ros2", "launch", spec.robot.package, "slam.launch.py"], start_new_session=True)
+        slam_launch = f"{package_dir(spec.robot.workspace, spec.robot.package)}/launch/slam.launch.py"
+        launch = subprocess.Popen(["ros2", "launch", slam_launch], start_new_session=True)
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
         if not ros.transform_ready(wait_s):

@@ -6,8 +6,9 @@
    so the teleop the owner starts next would stop the robot; the ROS backend asks the graph with
    rclpy's get_publishers_info_by_topic, the simulator its world), and the robot is not plugged in (a
    charger or stand records motion that did not happen).
-2. The mapping node runs with the generated slam.yaml (``ros2 launch <package> slam.launch.py`` on the
-   robot, the simulator's async node with ``--sim``).
+2. The mapping node runs with the generated slam.yaml (``ros2 launch
+   <workspace>/src/<package>/launch/slam.launch.py`` on the robot, where the deploy puts it; the
+   simulator's async node with ``--sim``).
 3. Wait for /map and the map -> base_link transform: the chain is complete.
 4. On stop (SIGINT / SIGTERM): serialize_map + save_map into the store's save transaction, which runs
    the same guards as every save (mapkeeper.store.guards), then copy the result out as the original

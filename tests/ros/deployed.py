@@ -31,11 +31,14 @@ EXAMPLE_ROOM = REPO / "maps" / "example_room.yaml"
 EXAMPLE_MASK = REPO / "maps" / "example_room_keepout.yaml"
 
 
-def deploy_robot(tmp: Path, patch: dict[str, Any] | None = None, *, mask: str | None = "stamped") -> RenderedRobot:
+def deploy_robot(
+    tmp: Path, patch: dict[str, Any] | None = None, *, mask: str | None = "stamped", kept: bool = True
+) -> RenderedRobot:
     """specs/rosorin.yaml (+ ``patch``) rendered and installed under ``tmp`` as the deploy installs it.
 
     ``mask``: ``"stamped"`` puts the example room's keepout mask in place with the kept map's identity,
-    ``"other map"`` with another map's identity, None puts none.
+    ``"other map"`` with another map's identity, None puts none. ``kept=False``: an empty maps folder (a
+    robot before its first map; no mask either).
     """
     tmp.mkdir(parents=True, exist_ok=True)
     home = tmp / "home"
@@ -57,7 +60,8 @@ def deploy_robot(tmp: Path, patch: dict[str, Any] | None = None, *, mask: str | 
             shutil.copyfile(out / entry["rel"], dest)
     maps = Path(spec["maps"]["directory"])
     maps.mkdir(parents=True)
-    _kept_map(maps, spec, mask)
+    if kept:
+        _kept_map(maps, spec, mask)
     overlay = tmp / "overlay"  # nothing to find through AMENT_PREFIX_PATH: every path is absolute
     overlay.mkdir()
     return RenderedRobot(spec=spec, spec_path=spec_path, out=out, overlay=overlay, maps=maps)
