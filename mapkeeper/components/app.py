@@ -50,9 +50,16 @@ class SimOptions:
     scenario: Path | None = None
     world: Path | None = None
 
-    def drive(self, robot: SimRobot, node: SimSlamToolbox) -> SimDrive:
+    def scenario_lines(self) -> list[str] | None:
+        """The scenario file's commands; UsageError (exit 2) naming the file for a bad one. Called before
+        anything starts, so a bad file leaves nothing half-started."""
+        from mapkeeper.components.simdrive import parse_scenario
+
+        return parse_scenario(self.scenario) if self.scenario else None
+
+    def drive(self, robot: SimRobot, node: SimSlamToolbox, scenario: list[str] | None) -> SimDrive:
         """The simulated robot's life for ``node``, started now, with these options."""
-        from mapkeeper.components.simdrive import SimDrive, parse_scenario
+        from mapkeeper.components.simdrive import SimDrive
 
         return SimDrive(
             robot,
@@ -60,7 +67,7 @@ class SimOptions:
             start_t=time.time(),
             speed=self.speed,
             control=self.control,
-            scenario=parse_scenario(self.scenario) if self.scenario else None,
+            scenario=scenario,
             world_file=self.world,
         )
 
@@ -101,6 +108,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
     spec = loaded.spec
     use_sim = sim or spec.services.supervisor_backend == "sim"
     backend_class = None if use_sim else _ros2_backend()
+    scenario = sim_options.scenario_lines() if use_sim else None
     store = _store(loaded)
     # held for the process's life: a second supervisor on this folder exits 2 naming this one (issue 14.2)
     claim = store.claim_supervisor()
@@ -147,7 +155,7 @@ def supervise(loaded: LoadedSpec, *, sim: bool, sim_options: SimOptions) -> int:
             map_file_name=kept if seed else None,
             map_start_pose=pose if seed else None,
         )
-        drive = sim_options.drive(robot, node)
+        drive = sim_options.drive(robot, node, scenario)
         runner = Runner(
             core=core,
             backend=node,
@@ -188,6 +196,7 @@ def first_map(
     spec = loaded.spec
     use_sim = sim or spec.services.supervisor_backend == "sim"
     backend_class = None if use_sim else _ros2_backend()
+    scenario = sim_options.scenario_lines() if use_sim else None
     store = _store(loaded)
     stop = {"flag": False}
 
@@ -209,7 +218,7 @@ def first_map(
         if problems:
             raise CheckFailed("preflight refused the first-map session:\n  " + "\n  ".join(problems))
         node = SimSlamToolbox(robot, SimParams.from_spec(spec), node="async")
-        drive = sim_options.drive(robot, node)
+        drive = sim_options.drive(robot, node, scenario)
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
         try:

@@ -102,9 +102,15 @@ def _parse(line: str) -> tuple[str, list[str]]:
 def parse_scenario(path: Path) -> list[str]:
     """The command lines of a scenario file; UsageError naming the file and line for a bad one."""
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except OSError as exc:
         raise UsageError(f"cannot read scenario: {exc.strerror}", path=path) from exc
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"not a scenario: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})", path=path
+        ) from None
     lines: list[str] = []
     for no, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()

@@ -46,6 +46,25 @@ def test_a_bad_scenario_line_is_named_with_file_and_line(tmp_path: Path, maps_di
     assert "Traceback" not in r.err
 
 
+@pytest.mark.parametrize("verb", ["supervise", "mapper"])
+def test_a_scenario_that_is_not_utf8_is_one_line_and_exit_2_before_anything_starts(
+    tmp_path: Path, maps_dir: Path, verb: str
+) -> None:
+    """Issue 14.10: a binary or Latin-1 scenario file is named with the reason, nothing starts or is written."""
+    spec = write_spec(tmp_path, maps_dir)
+    bad = tmp_path / "day.txt"
+    bad.write_bytes(b"enable\ndrive 0.2 0 5 # caf\xe9\n")
+    control = tmp_path / "ctl.sock"
+    before = sorted(p.relative_to(maps_dir) for p in maps_dir.rglob("*"))
+    r = run_cli(verb, "--spec", spec, "--sim", "--maps-dir", maps_dir, "--control", control, "--scenario", bad)
+    assert r.code == 2, r.err
+    [line] = r.err.strip().splitlines()
+    assert str(bad) in line and "not UTF-8 text (byte 0xe9 at offset 26)" in line, line
+    assert "Traceback" not in r.err and r.out == ""
+    assert not control.exists(), "nothing started"
+    assert sorted(p.relative_to(maps_dir) for p in maps_dir.rglob("*")) == before, "nothing written"
+
+
 def test_a_control_socket_in_a_missing_folder_is_a_usage_error(tmp_path: Path, maps_dir: Path) -> None:
     spec = write_spec(tmp_path, maps_dir)
     r = run_cli("supervise", "--spec", spec, "--control", tmp_path / "no" / "ctl.sock")
