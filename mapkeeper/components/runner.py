@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
+import os
 import signal
 import time
 from collections import deque
@@ -73,6 +74,18 @@ def _os_error(exc: OSError) -> str:
         return "no space left on the device (disk full)"
     text = exc.strerror or str(exc)
     return f"{text} ({exc.filename})" if exc.filename else text
+
+
+def _short_of_space(folder: Path, needed: int) -> str:
+    """Why a node's write into ``folder`` may have failed, when its filesystem has less room than
+    ``needed`` bytes (slam_toolbox only answers 255, RESULT_FAILED_TO_WRITE_FILE, whatever the cause:
+    slam_toolbox_common.cpp serializePoseGraphCallback 704-708), else ""."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return ""
+    free = st.f_bavail * st.f_frsize
+    return f" (no space left on the device (disk full): {free} bytes free)" if free < needed else ""
 
 
 class EventSource(Protocol):
@@ -310,7 +323,9 @@ class Runner:
             with self._store_lock("supervisor", SAVE_LOCK_WAIT_S), self.store.begin_save(a.why) as txn:
                 rc = self.backend.serialize_map(str(txn.graph_base))
                 if rc != 0:
-                    raise SlamError(f"serialize_map answered {rc}")
+                    kept = self.store.kept_version()
+                    needed = kept.graph_bytes(self.store.kept) if kept is not None else 1
+                    raise SlamError(f"serialize_map answered {rc}{_short_of_space(txn.graph_base.parent, needed)}")
                 rc = self.backend.save_map(str(txn.image_base))
                 if rc != 0:
                     raise SlamError(f"save_map answered {rc}" + (" (no map received yet)" if rc == 1 else ""))
