@@ -138,8 +138,9 @@ class Ros2Slam:
         n.create_subscription(TFMessage, "/tf_static", self._on_tf_static, latched)
         self._initialpose = n.create_publisher(PoseWithCovarianceStamped, spec.topics.initialpose, volatile)
         self._status = n.create_publisher(String, spec.topics.status, latched)
-        # one thread runs every callback (they share the node's mutually exclusive default group anyway);
-        # rclpy's MultiThreadedExecutor took a third more CPU for the same callbacks (bench_supervisor --ros)
+        # one thread runs every callback: they share the node's default callback group, which is mutually
+        # exclusive (rclpy/node.py 163, 1269), so more threads could run none of them in
+        # parallel, only wake for each of them; the service calls wait on their futures in the caller
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(n)
         self._spin = threading.Thread(target=self._executor.spin, name="rclpy", daemon=True)

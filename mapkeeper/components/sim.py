@@ -68,6 +68,7 @@ from mapkeeper.components.simgraph import (
 )
 from mapkeeper.components.slamview import ADD, DELETEALL, EDGES_NS, LINE_LIST, NODES_NS, SPHERE, GraphMarker
 from mapkeeper.errors import SlamError
+from mapkeeper.mapfolder import graph_files
 
 if TYPE_CHECKING:
     import numpy as np
@@ -133,6 +134,27 @@ class _Graph:
     origin: Pose
     """Where this graph's map frame lies in the room (identity for the kept map's frame)."""
     last_node_odom: Pose | None = None
+
+
+_MAX_STRING = 1 << 62
+"""At least what std::string::max_size() is on 64-bit libstdc++ (a length beyond it: std::length_error)."""
+
+
+def _aborts_reading(path: Path) -> bool:
+    """Whether real 2.6.10 dies reading ``path`` as a Boost binary archive (measured, tests/ros/README.md).
+
+    binary_iarchive's constructor reads the signature as a 64-bit length, then resizes a std::string to it
+    (Boost 1.74 boost/archive/impl/basic_binary_iarchive.ipp init, 51-80); a file that is no archive (text, say) gives a
+    length no std::string can hold, and the std::length_error that throws is not the archive_exception
+    serialization::read catches (include/slam_toolbox/serialization.hpp 67-75): terminate, the process
+    aborts. An empty or short file is a caught input stream error instead.
+    """
+    try:
+        with path.open("rb") as f:
+            head = f.read(8)
+    except OSError:
+        return False
+    return len(head) == 8 and int.from_bytes(head, "little") > _MAX_STRING
 
 
 class SimSlamToolbox:
@@ -422,6 +444,11 @@ class SimSlamToolbox:
         processing: Literal["mapping", "localization"] = (
             "localization" if match_type == MatchType.LOCALIZE_AT_POSE else "mapping"
         )
+        for name in graph_files(filename):
+            if _aborts_reading(Path(name)):
+                self._log("fatal", f"{name}: terminate called after throwing an instance of 'std::length_error'")
+                self.kill()
+                raise SlamError("/slam_toolbox/deserialize_map: no answer (the node died)")
         if self._load(filename, pose, processing=processing) and match_type == MatchType.START_AT_GIVEN_POSE:
             self._first_scan_pending = True
 

@@ -182,6 +182,23 @@ def test_a_failed_deserialize_only_logs_and_leaves_a_tiny_scratch_graph(tmp_path
     assert count_graph(node.graph_markers() or []).nodes == 1, "the node's first scan: a scratch graph"
 
 
+def test_an_empty_pair_only_logs_a_pair_that_is_no_archive_kills_the_node(tmp_path: Path) -> None:
+    """As measured on real 2.6.10 (tests/ros/test_supervisor_real.py): empty files are a caught input stream
+    error, the node keeps its scratch graph; a text file aborts it (std::length_error, not caught)."""
+    node = SimSlamToolbox(SimRobot(), SimParams())
+    node.set_localization_mode(True)
+    (tmp_path / "empty.posegraph").write_bytes(b"")
+    (tmp_path / "empty.data").write_bytes(b"")
+    node.deserialize_map(str(tmp_path / "empty"), MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    assert not node.dead and count_graph(node.graph_markers() or []).nodes == 1
+    (tmp_path / "text.posegraph").write_bytes(b"not a pose graph\n" * 64)
+    (tmp_path / "text.data").write_bytes(b"")
+    with pytest.raises(SlamError, match="no answer"):
+        node.deserialize_map(str(tmp_path / "text"), MatchType.LOCALIZE_AT_POSE, Pose(0.0, 0.0, 0.0))
+    assert node.publisher_gids() == [], "dead: gone from the ROS graph"
+    assert any("std::length_error" in line for line in node.logs)
+
+
 def test_a_truncated_pair_does_not_load_a_mismatched_one_does(tmp_path: Path) -> None:
     """A truncated .posegraph fails to load; a .posegraph beside another save's .data loads its own graph,
     as on real 2.6.10 (tests/ros/test_sim_vs_real_start.py: serialization::read checks nothing across)."""

@@ -95,8 +95,11 @@ def mapkeeper(ros: RosEnv, robot: RealRobot, verb: str, *extra: str, env: dict[s
     return ros.start([*argv, *extra], f"mapkeeper-{verb}", env=robot.env(env))
 
 
-def kept_node(ros: RosEnv, robot: RealRobot) -> RosProcess:
-    """map_and_localization_slam_toolbox_node as the rendered nav.launch.py starts it (safe order)."""
+def kept_node(ros: RosEnv, probe: Probe, robot: RealRobot) -> RosProcess:
+    """map_and_localization_slam_toolbox_node as the rendered nav.launch.py starts it (safe order), once an
+    earlier /slam_toolbox left the ROS graph (a client still matched to the departing node's services
+    loses its first request to the new one)."""
+    probe.wait_gone({"/slam_toolbox"})
     pose = str(robot.spec["topics"]["pose"])
     argv = ["ros2", "run", "slam_toolbox", "map_and_localization_slam_toolbox_node", "--ros-args"]
     argv += ["-r", "__node:=slam_toolbox", "--params-file", str(robot.slam_yaml), "-p", "mode:=localization"]
