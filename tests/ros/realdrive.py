@@ -1,4 +1,7 @@
-"""A real drive for the rclpy backend: the comprobo22 TurtleBot4 bag replayed to real slam_toolbox 2.6.10.
+"""A real drive for the rclpy backend: a recorded drive replayed to real slam_toolbox 2.6.10.
+
+The drives: the comprobo22 TurtleBot4 bag (:data:`COMPROBO22`, the supervisor's tests) and the fuse
+TurtleBot3 bag (:data:`TURTLEBOT3`, a first map too).
 
 The robot is specs/rosorin.yaml (base_link, /scan: the TurtleBot4's frames and topic too), rendered and
 put in place as the deploy puts it (tests/ros/deployed.py), with the rclpy backend and one change for
@@ -28,8 +31,31 @@ from tests.ros.deployed import deploy_robot, launch_path
 from tests.ros.robot import RenderedRobot
 from tests.ros.rosutil import Inbox, Probe, RosEnv, RosProcess, wait_until
 
-BAG = "data/bags/comprobo22_macfirst_floor_take_2"
-BAG_SECONDS = 46.2
+
+@dataclass(frozen=True)
+class RecordedDrive:
+    """A bag under ../shared and how tests/ros/bagreplay.py replays it."""
+
+    bag: str
+    seconds: float
+    replay_args: tuple[str, ...] = ()
+
+
+COMPROBO22 = RecordedDrive("data/bags/comprobo22_macfirst_floor_take_2", 46.2)
+"""A real TurtleBot4 in a building's first floor: /scan (rplidar_link), /odom, /tf, /tf_static."""
+# No /tf in it: odom -> base_footprint from /odom as the base driver would, and the fixed frames of
+# nav2_bringup's urdf/turtlebot3_waffle.urdf (base_joint 53-56, scan_joint 202-205) as
+# robot_state_publisher would.
+TURTLEBOT3 = RecordedDrive(
+    "data/bags/fuse_turtlebot3-converted_mcap_zstd",
+    91.4,
+    (
+        *("--odom-tf", "--static-tf", "base_footprint", "base_link", "0", "0", "0.010"),
+        *("--static-tf", "base_link", "base_scan", "-0.064", "0", "0.122"),
+    ),
+)
+"""The fuse tutorial's simulated TurtleBot3: /scan (base_scan, 5 Hz), /odom, /imu, /joint_states."""
+BAG, BAG_SECONDS = COMPROBO22.bag, COMPROBO22.seconds
 
 
 @dataclass(frozen=True)
@@ -38,6 +64,7 @@ class RealRobot:
 
     deployed: RenderedRobot
     tools: Path
+    drive: RecordedDrive = COMPROBO22
 
     @property
     def spec(self) -> dict[str, Any]:
@@ -73,12 +100,12 @@ class RealRobot:
         return env
 
 
-def real_robot(tmp: Path, **keeping: Any) -> RealRobot:
-    """A robot before its first map, deployed with the rclpy backend and ``keeping`` overrides, and
-    use_sim_time in its slam.yaml."""
-    shared_path(BAG)  # skips before anything starts when the drive is absent
+def real_robot(tmp: Path, drive: RecordedDrive = COMPROBO22, **keeping: Any) -> RealRobot:
+    """A robot before its first map that drives ``drive``, deployed with the rclpy backend and ``keeping``
+    overrides, and use_sim_time in its slam.yaml."""
+    shared_path(drive.bag)  # skips before anything starts when the drive is absent
     patch = {"services": {"supervisor_backend": "ros2"}, "keeping": keeping}
-    robot = RealRobot(deploy_robot(tmp, patch, mask=None, kept=False), tmp / "tools")
+    robot = RealRobot(deploy_robot(tmp, patch, mask=None, kept=False), tmp / "tools", drive)
     slam = robot.slam_yaml
     text = slam.read_text()
     assert "  ros__parameters:\n" in text
@@ -123,9 +150,10 @@ def replay(
     rate: float = 1.0,
     skip: Sequence[str] = ("/cmd_vel",),
 ) -> RosProcess:
-    """tests/ros/bagreplay.py on the comprobo22 drive; returns once its publishers exist."""
-    bag = shared_path(BAG)
+    """tests/ros/bagreplay.py on the robot's drive; returns once its publishers exist."""
+    bag = shared_path(robot.drive.bag)
     argv = [sys.executable, "-m", "tests.ros.bagreplay", str(bag), "--rate", str(rate), "--start", str(start)]
+    argv += robot.drive.replay_args
     if duration is not None:
         argv += ["--duration", str(duration)]
     for topic in skip:
@@ -152,7 +180,7 @@ def map_the_drive(ros: RosEnv, probe: Probe, robot: RealRobot, graph: Inbox | No
     mapper = mapkeeper(ros, robot, "mapper", "--wait", "120")
     wait_until(lambda: "process started with pid" in mapper.log() or not mapper.alive(), 60, "slam.launch.py")
     drive = replay(ros, robot)
-    replay_done(drive, BAG_SECONDS * 3 + 60)
+    replay_done(drive, robot.drive.seconds * 3 + 60)
     assert mapper.alive(), mapper.log()[-3000:]
     wait_until(lambda: "mapping: /map received" in mapper.log(), 30, "the mapper's go-ahead")
     if graph is not None:
