@@ -20,7 +20,7 @@ part runs as ``--ros`` in the stage's interpreter, ``.cache/venv-ros`` (made by 
 ros``), with /opt/ros/humble/setup.bash sourced; without the prefix or that venv it is skipped with the
 reason. ``--no-ros`` leaves it out.
 
-    bash scripts/dev.sh bench supervisor
+    bash scripts/dev.sh bench supervisor   (or: python -m bench.bench_supervisor [--seconds 60] [--no-ros])
 
 Figures of one run here (2 cores shared with other work, load about 4.5): standing in the simulator,
 the supervisor 0.23 % of one core and 36.8 MB RSS (peak 40.8) against the baseline's 0.05 % and 8.7 MB;
@@ -43,6 +43,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from bench._verdict import Verdict  # noqa: E402
 from tests.components.conftest import make_first_map, write_spec  # noqa: E402
 from tests.components.simctl import SimProcess, short_dir  # noqa: E402
 
@@ -92,8 +93,9 @@ def _group_pid(leader: int, name: str) -> int:
     raise RuntimeError(f"no {name} in process group {leader}")
 
 
-def ros_main(args: argparse.Namespace) -> int:
-    """The --ros mode (see the module doc)."""
+def ros_main(args: argparse.Namespace, verdict: Verdict) -> None:
+    """The --ros mode (see the module doc). Targets: the supervisor takes less CPU than the slam_toolbox
+    it watches, and stays under the RSS target."""
     from tests.ros.realdrive import (
         BAG_SECONDS,
         FakeDriver,
@@ -110,14 +112,14 @@ def ros_main(args: argparse.Namespace) -> int:
 
     reason = unavailable_reason()
     if reason is not None:
-        print(f"bench_supervisor --ros: {reason}", file=sys.stderr)
-        return 2
+        verdict.holds("real ROS 2", False, reason)
+        return
     from tests.helpers import SHARED
     from tests.ros.realdrive import BAG
 
     if not (SHARED / BAG).exists():
-        print(f"bench_supervisor --ros: skipped: {SHARED / BAG} is absent (set MAPKEEPER_SHARED to ../shared)")
-        return 0
+        verdict.holds("the recorded drive", False, f"{SHARED / BAG} is absent (set MAPKEEPER_SHARED to ../shared)")
+        return
     work = Path(tempfile.mkdtemp(prefix="mk-bench-ros-"))
     with unique_domain() as domain:
         env = ros_environment(os.environ, work, domain)
@@ -160,21 +162,29 @@ def ros_main(args: argparse.Namespace) -> int:
     cpu_ratio, rss_ratio = cpu["sup"] / cpu["slam"], b["sup"].rss_mb / b["slam"].rss_mb
     print(f"  ratios         supervisor/slam_toolbox cpu x{cpu_ratio:.2f}, rss x{rss_ratio:.2f}")
     print(f"  status at the end: state {st['state']}, mapping {st['mapping']}, fit {st['fit']}")
-    return 0
+    ok_cpu = verdict.at_most("cpu vs slam_toolbox", cpu_ratio, 1.0)
+    ok_rss = verdict.at_most("rss (real)", b["sup"].hwm_mb, RSS_TARGET_MB, " MB")
+    ok_mapping = verdict.holds("mapping", st["mapping"] is True, f"state {st['state']} at the end")
+    print(
+        f"  targets        cpu <= slam_toolbox's: {ok_cpu}; rss <= {RSS_TARGET_MB:.0f} MB: {ok_rss};"
+        f" mapping on the drive: {ok_mapping}"
+    )
 
 
-def run_ros_part() -> int:
-    """This file's ``--ros`` in the real-ROS stage's interpreter with the prefix sourced; 0 when skipped."""
+def run_ros_part(verdict: Verdict) -> None:
+    """This file's ``--ros`` in the real-ROS stage's interpreter with the prefix sourced (nothing recorded
+    when skipped)."""
     prefix = Path(os.environ.get("MAPKEEPER_ROS_PREFIX", "/opt/ros/humble"))
     python = Path(os.environ.get("MAPKEEPER_ROS_VENV", str(REPO / ".cache" / "venv-ros"))) / "bin" / "python"
     if not (prefix / "setup.bash").is_file():
         print(f"bench_supervisor --ros: skipped: no ROS 2 prefix at {prefix} (bash scripts/dev.sh ros builds it)")
-        return 0
+        return
     if not python.exists():
         print(f"bench_supervisor --ros: skipped: no {python} (bash scripts/dev.sh ros makes it)")
-        return 0
+        return
     script = 'set +u; source "$1/setup.bash"; set -u; exec "$2" -m bench.bench_supervisor --ros'
-    return subprocess.run(["bash", "-euc", script, "bench", str(prefix), str(python)], cwd=REPO, check=False).returncode
+    rc = subprocess.run(["bash", "-euc", script, "bench", str(prefix), str(python)], cwd=REPO, check=False).returncode
+    verdict.holds("real ROS 2 part", rc == 0, f"bench_supervisor --ros exited {rc}")
 
 
 def main() -> int:
@@ -184,13 +194,17 @@ def main() -> int:
     ap.add_argument("--ros", action="store_true", help="only the part against real slam_toolbox (see above)")
     ap.add_argument("--no-ros", action="store_true", help="leave the part against real slam_toolbox out")
     args = ap.parse_args()
+    verdict = Verdict("bench_supervisor --ros" if args.ros else "bench_supervisor")
     if args.ros:
-        return ros_main(args)
-    rc = sim_main(args)
-    return rc if args.no_ros else max(rc, run_ros_part())
+        ros_main(args, verdict)
+    else:
+        sim_main(args, verdict)
+        if not args.no_ros:
+            run_ros_part(verdict)
+    return verdict.finish()
 
 
-def sim_main(args: argparse.Namespace) -> int:
+def sim_main(args: argparse.Namespace, verdict: Verdict) -> None:
     """The simulator part (see the module doc)."""
 
     work = Path(tempfile.mkdtemp(prefix="mk-bench-"))
@@ -225,13 +239,10 @@ def sim_main(args: argparse.Namespace) -> int:
     )
     ratio = cpu / base_cpu if base_cpu > 0 else float("inf")
     print(f"  ratio       cpu x{ratio:.1f} of baseline, rss x{end.rss_mb / base_b.rss_mb:.1f} of baseline")
-    ok_cpu = cpu <= CPU_TARGET
-    ok_rss = end.hwm_mb <= RSS_TARGET_MB
     print(
-        f"  targets     cpu <= {CPU_TARGET * 100:.0f} %: {'ok' if ok_cpu else 'MISSED'};"
-        f" rss <= {RSS_TARGET_MB:.0f} MB: {'ok' if ok_rss else 'MISSED'}"
+        f"  targets     cpu <= {CPU_TARGET * 100:.0f} %: {verdict.at_most('cpu', cpu * 100, CPU_TARGET * 100, ' %')};"
+        f" rss <= {RSS_TARGET_MB:.0f} MB: {verdict.at_most('rss', end.hwm_mb, RSS_TARGET_MB, ' MB')}"
     )
-    return 0 if ok_cpu and ok_rss else 1
 
 
 if __name__ == "__main__":

@@ -22,9 +22,13 @@ slam_toolbox 2.6.10.
 - /slam_toolbox/graph_visualization (src/loop_closure_assistant.cpp 69-70: ``rclcpp::QoS(1)``,
   reliable and volatile) becomes :class:`~.messages.GraphMarkers`: permanent node markers only
   (:func:`.slamview.count_graph`), with the time the node built the message (the DELETEALL marker's
-  stamp, ``node_->now()``, loop_closure_assistant.cpp 179). It is compared with :meth:`Ros2Slam.node_time`,
-  the newest scan stamp seen: both are slam_toolbox's clock (sim time under use_sim_time), so this node
-  needs no clock of its own for it (following sim time would mean a /clock subscription at 100 Hz).
+  stamp, ``node_->now()``, loop_closure_assistant.cpp 179) and its receipt time. The supervisor takes a
+  message as built after a load only when it was received after the load returned (rclpy runs ready
+  subscriptions before a ready client's response, executors.py 648-670) and is not stamped before
+  :meth:`Ros2Slam.node_time`, the newest scan stamp seen at the return: scan stamps and node_->now() are
+  one time base (sim time under use_sim_time), so this node needs no clock of its own (following sim
+  time would mean a /clock subscription at 100 Hz). A zero stamp (use_sim_time before the first /clock)
+  counts as unknown.
 - The publishers of graph_visualization, by GID (rclpy/node.py get_publishers_info_by_topic,
   1893-1921), are watched every second (:class:`.slamview.IncarnationWatch`): a new GID is a new
   slam_toolbox process (:class:`~.messages.SlamPresence`).

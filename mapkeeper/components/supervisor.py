@@ -107,26 +107,16 @@ class _GraphWait:
     node_since: float | None = None
 
     def after(self, now: float) -> bool:
-        """Whether an event received at ``now`` came after the load returned.
-
-        Strictly after: an event with the load's own time was taken before the load's result, so it was
-        built on the graph the load replaced. The simulator's step makes its scan, pose and markers before
-        the runner acts on the step's first event (a restart noticed in the step that also publishes the
-        markers: its load returns at the step's time). The ROS 2 backend stamps a callback at receipt, and
-        rclpy's executor runs ready subscriptions before a ready client's response in one wait
-        (rclpy/executors.py 648-670), whose future the load's result is read after.
-        """
+        """Whether an event received at ``now`` came after the load returned: strictly, as one with the
+        load's own time was taken before its result (a simulator step makes its pose and markers before
+        the runner acts on the step's first event; rclpy runs ready subscriptions before a ready client's
+        response, rclpy/executors.py 648-670)."""
         return now > self.since
 
     def answers(self, ev: GraphMarkers) -> bool:
-        """Whether ``ev`` was built after what is waited for.
-
-        The stamp test is not strict: while /clock stands still (a paused replay) node_->now() is the
-        newest /clock, which a scan's stamp can equal, and every later message carries that same stamp.
-        """
-        if not self.after(ev.now):
-            return False
-        return self.node_since is None or ev.stamp is None or ev.stamp >= self.node_since
+        """Whether ``ev`` was built after what is waited for. Its stamp may equal ``node_since``: while
+        /clock stands still (a paused replay) every message carries the newest /clock."""
+        return self.after(ev.now) and (self.node_since is None or ev.stamp is None or ev.stamp >= self.node_since)
 
 
 @dataclass
