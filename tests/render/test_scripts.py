@@ -293,7 +293,13 @@ def test_explore_run_stops_everything_and_keeps_nothing_on_sigterm(
         time.sleep(0.05)
     explorer = int(marker.read_text())
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=30)
+    try:
+        # the script's own bound is STOP_GRACE (20 s) per process, on the clock; far below this
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 143
     assert "stopped (SIGTERM): nothing is kept" in err
     calls = _calls(explore_env)
