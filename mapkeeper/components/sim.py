@@ -68,6 +68,7 @@ from mapkeeper.components.simgraph import (
 )
 from mapkeeper.components.slamview import ADD, DELETEALL, EDGES_NS, LINE_LIST, NODES_NS, SPHERE, GraphMarker
 from mapkeeper.errors import SlamError
+from mapkeeper.mapfolder import graph_files
 
 if TYPE_CHECKING:
     import numpy as np
@@ -135,6 +136,27 @@ class _Graph:
     last_node_odom: Pose | None = None
 
 
+_MAX_STRING = 1 << 62
+"""At least what std::string::max_size() is on 64-bit libstdc++ (a length beyond it: std::length_error)."""
+
+
+def _aborts_reading(path: Path) -> bool:
+    """Whether real 2.6.10 dies reading ``path`` as a Boost binary archive (measured, tests/ros/README.md).
+
+    binary_iarchive's constructor reads the signature as a 64-bit length, then resizes a std::string to it
+    (Boost 1.74 boost/archive/impl/basic_binary_iarchive.ipp init, 51-80); a file that is no archive (text, say) gives a
+    length no std::string can hold, and the std::length_error that throws is not the archive_exception
+    serialization::read catches (include/slam_toolbox/serialization.hpp 67-75): terminate, the process
+    aborts. An empty or short file is a caught input stream error instead.
+    """
+    try:
+        with path.open("rb") as f:
+            head = f.read(8)
+    except OSError:
+        return False
+    return len(head) == 8 and int.from_bytes(head, "little") > _MAX_STRING
+
+
 class SimSlamToolbox:
     """One simulated slam_toolbox node on one :class:`SimRobot`; implements SlamBackend.
 
@@ -165,6 +187,8 @@ class SimSlamToolbox:
         self.ignored_initial_poses = 0
         self.loop_closure_moves = 0
         self.incarnation = 0
+        self._stamp = 0.0
+        """The node's clock (scan stamps): scan periods since the simulation began."""
         self.logs: list[str] = []
         self.calls: list[str] = []
         self.last_status: dict[str, object] = {}
@@ -180,7 +204,6 @@ class SimSlamToolbox:
         self.initialpose_subscribed = False
         self._scans = 0
         self._processed = 0
-        self._stamp = 0.0
         self._first_measurement = True
         self._sps_last: Pose | None = None
         self._sps_t = 0.0
@@ -391,6 +414,10 @@ class SimSlamToolbox:
         """The simulator has no topics; the runner keeps the last record."""
         self.last_status = record
 
+    def node_time(self) -> float | None:
+        """The newest scan stamp (the node's clock)."""
+        return self._stamp if self._scans else None
+
     def graph_markers(self) -> list[GraphMarker] | None:
         """What publishGraph() would publish now (None: an empty graph publishes nothing); see slamview."""
         if self.dead:
@@ -417,6 +444,11 @@ class SimSlamToolbox:
         processing: Literal["mapping", "localization"] = (
             "localization" if match_type == MatchType.LOCALIZE_AT_POSE else "mapping"
         )
+        for name in graph_files(filename):
+            if _aborts_reading(Path(name)):
+                self._log("fatal", f"{name}: terminate called after throwing an instance of 'std::length_error'")
+                self.kill()
+                raise SlamError("/slam_toolbox/deserialize_map: no answer (the node died)")
         if self._load(filename, pose, processing=processing) and match_type == MatchType.START_AT_GIVEN_POSE:
             self._first_scan_pending = True
 

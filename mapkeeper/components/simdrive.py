@@ -102,9 +102,15 @@ def _parse(line: str) -> tuple[str, list[str]]:
 def parse_scenario(path: Path) -> list[str]:
     """The command lines of a scenario file; UsageError naming the file and line for a bad one."""
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except OSError as exc:
         raise UsageError(f"cannot read scenario: {exc.strerror}", path=path) from exc
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"not a scenario: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})", path=path
+        ) from None
     lines: list[str] = []
     for no, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
@@ -168,6 +174,7 @@ class SimDrive:
         self.robot = robot
         self.node = node
         self.t = start_t
+        self._t0 = start_t
         self.speed = speed
         self.on_stand = False
         self.stop_requested = False
@@ -259,7 +266,9 @@ class SimDrive:
 
     def _step(self) -> list[Event]:
         self.steps += 1
-        self.t += SCAN_PERIOD_S
+        # from the step count, not summed: 0.1 s steps summed at epoch magnitude drift by 1e-7 s each, and
+        # which step a period's boundary falls in would depend on the rounding
+        self.t = self._t0 + self.steps * SCAN_PERIOD_S
         out: list[Event] = []
         m = self._motion
         if m is not None:
@@ -281,7 +290,7 @@ class SimDrive:
             markers = self.node.graph_markers()
             if markers is not None:
                 n = count_graph(markers)
-                out.append(GraphMarkers(self.t, n.nodes, n.localization, self.t))
+                out.append(GraphMarkers(self.t, n.nodes, n.localization, self.node.node_time()))
         key = (self.robot.enabled, self.robot.plugged)
         if key != self._driver_key or self.t >= self._next_driver:
             self._driver_key = key
