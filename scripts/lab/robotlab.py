@@ -45,7 +45,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -55,11 +55,14 @@ __all__ = [
     "Lab",
     "LabError",
     "Robot",
+    "add_ros_robot",
     "boot",
     "controller_argv",
     "ensure_rootfs",
+    "ensure_ros_rootfs",
     "load_lab",
     "make_spec",
+    "ros_inventory",
     "teardown",
 ]
 
@@ -209,12 +212,17 @@ with open(os.path.join(ws, "install", "setup.bash"), "w") as f:
 """
 
 
-def robot_package(package: str, *, setup_py: str | None = None) -> dict[str, str]:
+def robot_package(package: str, *, setup_py: str | None = None, real_ros: bool = False) -> dict[str, str]:
     """The robot's own ament_python package as its owner wrote it (TEST SCAFFOLDING), ``{path: text}``.
 
     Like the seed robot's (chapter 11): hand-written launch files that start the navigation stack, a
     slam.yaml, and a setup.py that installs launch/*.launch.py and config/*.yaml (``setup_py`` replaces
     it, e.g. one naming only config/slam.yaml). None of it carries mapkeeper's header.
+
+    With ``real_ros`` (a robot of :func:`add_ros_robot`) it also has the robot's base.launch.py, which the
+    base unit runs: on a real robot the driver, lidar reader and EKF; here the synthetic robot
+    (:data:`LAB_BASE`, with tests/ros/drive.py beside it) that gives slam_toolbox and Nav2 their TF,
+    /odom and /scan.
     """
     launch = (
         '"""{what} of this robot, written by hand (mapkeeper robot lab stand-in; the real one starts Nav2)."""\n'
@@ -237,12 +245,12 @@ def robot_package(package: str, *, setup_py: str | None = None) -> dict[str, str
         "    ],\n"
         ")\n"
     )
-    return {
+    files = {
         "package.xml": (
             '<?xml version="1.0"?>\n<package format="3">\n'
             f"  <name>{package}</name>\n  <version>0.0.1</version>\n"
             "  <description>The robot's base package (mapkeeper robot lab stand-in)</description>\n"
-            '  <maintainer email="owner@robot">owner</maintainer>\n  <license>Apache-2.0</license>\n'
+            '  <maintainer email="owner@example.com">owner</maintainer>\n  <license>Apache-2.0</license>\n'
             "  <export><build_type>ament_python</build_type></export>\n</package>\n"
         ),
         "setup.py": setup_py if setup_py is not None else default_setup,
@@ -255,6 +263,53 @@ def robot_package(package: str, *, setup_py: str | None = None) -> dict[str, str
             "slam_toolbox:\n  ros__parameters:\n    base_frame: base_link\n    max_laser_range: 8.0\n"
         ),
     }
+    if real_ros:
+        files["launch/base.launch.py"] = LAB_BASE_LAUNCH.format(package=package)
+        files[f"{package}/lab_base.py"] = LAB_BASE
+        files[f"{package}/drive.py"] = (REPO / "tests" / "ros" / "drive.py").read_text(encoding="utf-8")
+    return files
+
+
+LAB_BASE_LAUNCH = '''"""Base of this lab robot (mapkeeper robot lab TEST SCAFFOLDING): the synthetic robot.
+
+On a real robot this file starts the driver, the lidar reader and the EKF; mapkeeper never writes it.
+"""
+from launch import LaunchDescription
+from launch.actions import ExecuteProcess
+
+
+def generate_launch_description():
+    return LaunchDescription([
+        ExecuteProcess(cmd=['python3', '-m', '{package}.lab_base'], name='lab_base', output='screen'),
+    ])
+'''
+
+LAB_BASE = '''"""The lab robot's base (mapkeeper robot lab TEST SCAFFOLDING): TF, /odom and /scan.
+
+It stands in for a real robot's driver, lidar reader and EKF: the synthetic robot of mapkeeper's
+tests/ros/drive.py (copied beside this file), standing at the origin of its room, publishing at 10 Hz
+on wall time, which is what slam_toolbox (a scan and odom -> base_link at its stamp) and Nav2's
+costmaps (odom -> base_link; map -> odom from slam_toolbox) need to come up.
+"""
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from .drive import SyntheticRobot, waypoints_path
+
+
+def main():
+    rclpy.init()
+    node = rclpy.create_node('lab_base')
+    SyntheticRobot(node, waypoints_path([(0.0, 0.0)], 0.3, 0.5))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+if __name__ == '__main__':
+    main()
+'''
 
 
 # The nspawn processes this process started: kept referenced until teardown reaps them (a Popen
@@ -277,6 +332,7 @@ class Robot:
     spec: str  # path of its spec on the controller
     nspawn_pid: int
     leader_pid: int
+    real_ros: bool = False  # added by add_ros_robot: the real ROS 2 prefix, the rclpy backend
 
 
 @dataclass(frozen=True)
@@ -419,6 +475,115 @@ def ensure_rootfs(dest: Path, *, cache_dir: Path = CACHE_DIR, packages: Sequence
     return dest, built
 
 
+# ------------------------------------------------------------------------------ the real-ROS tree
+
+ROS_TREE_VERSION = "1"  # bump when ensure_ros_rootfs's customisation changes: it is part of the ROS tree's key
+KEEP_ROS_TREES = 2
+ROS_PREFIX_IN_TREE = "opt/ros/humble"
+LAB_PYTHON = "python3.11"  # Debian 12's, which the lab's prefix is built for (scripts/ros/rosbuild.py SYSTEM_PYTHON)
+ROBOT_PYTHON = "python3.10"  # Ubuntu 22.04's: the rendered supervisor unit names its paths (render.py _paths)
+
+REAL_ROS_NOTE = """\
+REAL ROS 2 Humble of the mapkeeper robot lab (TEST SCAFFOLDING): the prefix scripts/ros/rosbuild.py built
+from ../shared/ros-humble, unpacked here by scripts/lab/robotlab.py ensure_ros_rootfs. A real robot gets
+ROS 2 from apt (ros-humble-* packages); the deploy never installs ROS on a robot.
+lib/{robot} and local/lib/{robot} are links to {lab}: the rendered supervisor unit names Ubuntu 22.04's
+Python paths, this Debian 12 robot's interpreter (which the prefix is built for) is {lab}.
+"""
+
+
+def _rosbuild() -> Any:
+    """scripts/ros/rosbuild.py (the prefix's build: its runtime debs and its colcon), also when run as a script."""
+    if str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))
+    from scripts.ros import rosbuild
+
+    return rosbuild
+
+
+def ros_packages() -> list[str]:
+    """What a real-ROS lab robot has on top of PACKAGES, all from Debian's registry.
+
+    The prefix's run-time packages (scripts/ros/runtime-debs.txt, written from the built prefix) and the
+    colcon the deploy's workspace build runs (the colcon packages of scripts/ros/apt-packages.txt, which
+    built the prefix; a real robot has ROS's python3-colcon-common-extensions).
+    """
+    rb = _rosbuild()
+    colcon = {name for name in rb.apt_packages() if "colcon" in name}
+    return sorted(set(rb.read_runtime_debs()) | colcon)
+
+
+def _chroot_apt(root: Path, packages: Sequence[str]) -> None:
+    """apt-get install ``packages`` into ``root`` (a restored lab tree) from its Debian mirror, no service started."""
+    shutil.copyfile("/etc/resolv.conf", root / "etc/resolv.conf")
+    no_start = root / "usr/sbin/policy-rc.d"  # invoke-rc.d: no daemon starts inside the chroot
+    _write(no_start, "#!/bin/sh\nexit 101\n", 0o755)
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "DEBIAN_FRONTEND": "noninteractive", "LC_ALL": "C"}
+    _run("mount", "-t", "proc", "proc", str(root / "proc"))
+    try:
+        _run("chroot", str(root), "apt-get", "update", "-qq", env=env)
+        _run("chroot", str(root), "apt-get", "install", "-y", "-qq", "--no-install-recommends", *packages, env=env)
+        _run("chroot", str(root), "apt-get", "clean", env=env)
+    finally:
+        _run("umount", str(root / "proc"), check=False)
+        no_start.unlink()
+    for junk in (root / "var/lib/apt/lists").glob("*_*"):
+        junk.unlink()
+    for folder in ("usr/share/doc", "usr/share/man", "usr/share/locale"):
+        shutil.rmtree(root / folder, ignore_errors=True)
+
+
+def ensure_ros_rootfs(dest: Path, prefix_tarball: Path, *, cache_dir: Path = CACHE_DIR) -> tuple[Path, bool]:
+    """A lab robot tree that runs the REAL ROS 2 Humble (TEST SCAFFOLDING) restored into ``dest``.
+
+    The lab's tree (PACKAGES) plus :func:`ros_packages`, installed with apt-get from the tree's Debian
+    mirror and cached as its own tarball (built once per package list, about a minute); then the built
+    prefix ``prefix_tarball`` (scripts/ros/rosbuild.py's cache) unpacked at /opt/ros/humble, the path it
+    is built for, in place of the FAKE ROS. Real robots get ROS 2 from apt: only the lab does this.
+    Returns ``(dest, built)``.
+    """
+    packages = ros_packages()
+    base_key = _cache_key(debian_mirror(), sorted(set(PACKAGES)))
+    key = hashlib.sha256("\n".join([base_key, ROS_TREE_VERSION, *packages]).encode()).hexdigest()[:16]
+    tarball = cache_dir / f"rostree-{SUITE}-{key}.tar.zst"
+    built = False
+    if not tarball.exists():
+        built = True
+        work = cache_dir / f"build-ros-{key}"
+        _log(f"building the real-ROS robot tree: the lab tree + {len(packages)} Debian packages (apt-get)")
+        t0 = time.monotonic()
+        ensure_rootfs(work, cache_dir=cache_dir)
+        _remove_fake_ros(work)
+        try:
+            _chroot_apt(work, packages)
+            tmp = tarball.with_suffix(".tmp")
+            _run("tar", "-C", str(work), "--numeric-owner", "--xattrs", "-I", "zstd -T0 -3", "-cf", str(tmp), ".")
+            tmp.rename(tarball)
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+        _log(f"real-ROS robot tree cached in {tarball} ({time.monotonic() - t0:.0f} s)")
+    os.utime(tarball)
+    trees = sorted(cache_dir.glob(f"rostree-{SUITE}-*.tar.zst"), key=lambda t: t.stat().st_mtime, reverse=True)
+    for old in trees[KEEP_ROS_TREES:]:
+        old.unlink()
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    _run("tar", "-C", str(dest), "--numeric-owner", "--xattrs", "-I", "zstd -T0", "-xf", str(tarball))
+    prefix = dest / ROS_PREFIX_IN_TREE
+    prefix.mkdir(parents=True, exist_ok=True)
+    _run("tar", "-C", str(prefix), "--numeric-owner", "-I", "zstd -T0", "-xf", str(prefix_tarball))
+    for lib in (prefix / "lib", prefix / "local/lib"):
+        if (lib / LAB_PYTHON).is_dir() and not (lib / ROBOT_PYTHON).exists():
+            (lib / ROBOT_PYTHON).symlink_to(LAB_PYTHON)
+    _write(prefix / "MAPKEEPER-LAB-REAL-ROS", REAL_ROS_NOTE.format(robot=ROBOT_PYTHON, lab=LAB_PYTHON))
+    return dest, built
+
+
+def _remove_fake_ros(root: Path) -> None:
+    shutil.rmtree(root / ROS_PREFIX_IN_TREE, ignore_errors=True)
+
+
 def _add_fake_ros(root: Path) -> None:
     """The FAKE ROS 2 install, written into each restored tree (not cached: changing it costs no rebuild)."""
     _write(root / "opt/ros/humble/setup.bash", FAKE_SETUP_BASH)
@@ -427,19 +592,31 @@ def _add_fake_ros(root: Path) -> None:
     _write(root / "opt/ros/humble/MAPKEEPER-LAB-FAKE-ROS", "test scaffolding of the mapkeeper robot lab\n")
 
 
-def make_spec(base: Path, out: Path, *, name: str, user: str) -> Path:
-    """A lab robot's spec: the seed spec with its own name, host, user, home and the simulator backend."""
+LAB_RMW = "rmw_cyclonedds_cpp"  # the one RMW the lab's prefix has (scripts/ros/rosbuild.py TARGETS)
+
+
+def make_spec(base: Path, out: Path, *, name: str, user: str, real_ros: bool = False) -> Path:
+    """A lab robot's spec: the seed spec with its own name, host, user, home and the simulator backend.
+
+    With ``real_ros`` (a robot of :func:`add_ros_robot`): the rclpy backend (``supervisor_backend: ros2``,
+    so the rendered supervisor unit has no ``--sim``) and the prefix's RMW, CycloneDDS.
+    """
     import yaml
 
     data = yaml.safe_load(base.read_text(encoding="utf-8"))
     home = f"/home/{user}"
     data["robot"].update(name=name, host=name, user=user, home=home, workspace=f"{home}/ros2_ws")
     data["maps"]["directory"] = f"{home}/maps"
-    data["services"]["supervisor_backend"] = "sim"
+    if real_ros:
+        data["robot"]["rmw_implementation"] = LAB_RMW
+        data["services"]["supervisor_backend"] = "ros2"
+        what = "the real ROS 2 Humble of the lab's prefix and the rclpy backend"
+    else:
+        data["services"]["supervisor_backend"] = "sim"
+        what = "the slam_toolbox simulator (no ROS 2 here)"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(
-        f"# Lab robot {name}: {base.name} with its own identity and the slam_toolbox simulator (no ROS 2 here).\n"
-        + yaml.safe_dump(data, sort_keys=False),
+        f"# Lab robot {name}: {base.name} with its own identity and {what}.\n" + yaml.safe_dump(data, sort_keys=False),
         encoding="utf-8",
     )
     return out
@@ -453,7 +630,7 @@ def _netns_list() -> list[str]:
     return [line.split()[0] for line in out.splitlines() if line.strip()]
 
 
-def _setup_network(names: Sequence[str]) -> list[str]:
+def _setup_network(count: int) -> list[str]:
     """Hub namespace with the bridge, one namespace per robot; returns the robots' addresses."""
     _run("ip", "netns", "add", HUB)
     hub = ("ip", "-n", HUB)
@@ -461,21 +638,24 @@ def _setup_network(names: Sequence[str]) -> list[str]:
     _run(*hub, "link", "add", BRIDGE, "type", "bridge")
     _run(*hub, "addr", "add", f"{HUB_ADDR}/24", "dev", BRIDGE)
     _run(*hub, "link", "set", BRIDGE, "up")
-    addresses = []
-    for i, name in enumerate(names):
-        ns = f"{PREFIX}-{name}"
-        addr = f"{SUBNET}.{11 + i}"
-        peer = f"{PREFIX}v{i}"
-        _run("ip", "netns", "add", ns)
-        # Create the pair inside the hub, then move one end: nothing ever appears in the host namespace.
-        _run(*hub, "link", "add", peer, "type", "veth", "peer", "name", "eth0", "netns", ns)
-        _run(*hub, "link", "set", peer, "master", BRIDGE)
-        _run(*hub, "link", "set", peer, "up")
-        _run("ip", "-n", ns, "link", "set", "lo", "up")
-        _run("ip", "-n", ns, "addr", "add", f"{addr}/24", "dev", "eth0")
-        _run("ip", "-n", ns, "link", "set", "eth0", "up")
-        addresses.append(addr)
-    return addresses
+    return [_robot_netns(i) for i in range(count)]
+
+
+def _robot_netns(index: int) -> str:
+    """The namespace of robot number ``index`` (0-based) on the hub's bridge; returns its address."""
+    hub = ("ip", "-n", HUB)
+    ns = f"{PREFIX}-robot{index + 1}"
+    addr = f"{SUBNET}.{11 + index}"
+    peer = f"{PREFIX}v{index}"
+    _run("ip", "netns", "add", ns)
+    # Create the pair inside the hub, then move one end: nothing ever appears in the host namespace.
+    _run(*hub, "link", "add", peer, "type", "veth", "peer", "name", "eth0", "netns", ns)
+    _run(*hub, "link", "set", peer, "master", BRIDGE)
+    _run(*hub, "link", "set", peer, "up")
+    _run("ip", "-n", ns, "link", "set", "lo", "up")
+    _run("ip", "-n", ns, "addr", "add", f"{addr}/24", "dev", "eth0")
+    _run("ip", "-n", ns, "link", "set", "eth0", "up")
+    return addr
 
 
 def controller_argv(argv: Sequence[str]) -> list[str]:
@@ -564,6 +744,111 @@ def _ssh_base(lab_dir: Path) -> list[str]:
     ]
 
 
+def _preflight() -> None:
+    if os.geteuid() != 0:
+        raise LabError("the robot lab needs root (network namespaces, systemd-nspawn)")
+    for tool in ("systemd-nspawn", "debootstrap", "ip", "nsenter", "ssh", "ssh-keygen", "zstd", "tar"):
+        if shutil.which(tool) is None:
+            raise LabError(f"{tool} is not installed (bash scripts/dev.sh test installs the lab's packages)")
+
+
+@dataclass(frozen=True)
+class _Starting:
+    """A robot whose container was started and does not answer over SSH yet."""
+
+    name: str
+    address: str
+    user: str
+    proc: subprocess.Popen[bytes]
+    real_ros: bool
+
+
+def _start_robot(
+    lab_dir: Path,
+    root: Path,
+    index: int,
+    address: str,
+    base_spec: Path,
+    *,
+    workspace: bool,
+    real_ros: bool = False,
+) -> _Starting:
+    """Give robot number ``index`` (0-based) its identity, spec and workspace, then start its container."""
+    import yaml
+
+    name, user = f"robot{index + 1}", f"lab{index + 1}"
+    home = f"/home/{user}"
+    package = yaml.safe_load(base_spec.read_text(encoding="utf-8"))["robot"]["package"]
+    rdir = lab_dir / "robots" / name
+    rdir.mkdir(parents=True)
+    hostpub = _keygen(rdir / "ssh_host_ed25519_key", f"root@{name}")
+    with (lab_dir / "known_hosts").open("a", encoding="utf-8") as known:
+        known.write(f"{address} {' '.join(hostpub.split()[:2])}\n")
+    authorized = (lab_dir / "id_ed25519.pub").read_text(encoding="utf-8").strip()
+    (rdir / "authorized_keys").write_text(authorized + "\n", encoding="utf-8")
+    (rdir / "setup.sh").write_text(SETUP_SCRIPT, encoding="utf-8")
+    (rdir / "robot.env").write_text(f"ROBOT_USER={user}\nROBOT_HOME={home}\n", encoding="utf-8")
+    make_spec(base_spec, lab_dir / "specs" / f"{name}.yaml", name=name, user=user, real_ros=real_ros)
+    if workspace:
+        for rel, text in robot_package(package, real_ros=real_ros).items():
+            _write(rdir / "workspace" / "src" / package / rel, text)
+    log = (rdir / "console.log").open("wb")
+    proc = subprocess.Popen(
+        [
+            "systemd-nspawn",
+            "-D",
+            str(root),
+            "--boot",
+            "--volatile=overlay",
+            "--register=no",
+            "--keep-unit",
+            f"--network-namespace-path=/run/netns/{PREFIX}-{name}",
+            f"--machine={PREFIX}-{name}",
+            f"--hostname={name}",
+            "--console=read-only",
+            f"--bind-ro={rdir}:/mklab",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,  # outlives the caller on a crash; teardown finds it by name
+        preexec_fn=functools.partial(_enter_cgroups, f"{PREFIX}-{name}"),  # noqa: PLW1509
+    )
+    log.close()
+    _STARTED.append(proc)
+    return _Starting(name, address, user, proc, real_ros)
+
+
+def _await_robots(lab_dir: Path, starting: Sequence[_Starting], deadline: float, timeout_s: float) -> list[Robot]:
+    """Wait until each started robot answers ``sudo -n true`` over SSH (LabError naming the first that does not)."""
+    robots: list[Robot] = []
+    for s in starting:
+        while True:
+            if s.proc.poll() is not None:
+                log_text = (lab_dir / "robots" / s.name / "console.log").read_text(errors="replace")[-3000:]
+                raise LabError(f"{s.name}: systemd-nspawn exited with {s.proc.returncode}:\n{log_text}")
+            probe = _run(*_ssh_base(lab_dir), f"{s.user}@{s.address}", "sudo", "-n", "true", check=False, quiet=True)
+            if probe.returncode == 0:
+                break
+            if time.monotonic() > deadline:
+                raise LabError(f"{s.name} did not answer over SSH within {timeout_s:.0f} s: {probe.stderr.strip()}")
+            time.sleep(0.1)
+        leaders = _children(s.proc.pid)
+        robots.append(
+            Robot(
+                name=s.name,
+                address=s.address,
+                user=s.user,
+                home=f"/home/{s.user}",
+                spec=str(lab_dir / "specs" / f"{s.name}.yaml"),
+                nspawn_pid=s.proc.pid,
+                leader_pid=leaders[0] if leaders else 0,
+                real_ros=s.real_ros,
+            )
+        )
+    return robots
+
+
 def boot(
     count: int,
     *,
@@ -578,102 +863,25 @@ def boot(
 
     ``count`` is 1 to MAX_ROBOTS. Each robot gets its own user, SSH identity and spec (:func:`make_spec`)
     and, with ``workspace``, a colcon workspace holding its own hand-written package (:func:`robot_package`).
-    ``timeout_s`` (default 30 s plus 3 s per robot) bounds the wait for all of them to answer.
+    ``timeout_s`` (default 30 s plus 3 s per robot) bounds the wait for all of them to answer. They run
+    the FAKE ROS and the supervisor's simulator; :func:`add_ros_robot` adds one with the real ROS 2.
     """
     if not 1 <= count <= MAX_ROBOTS:
         raise LabError(f"the lab boots 1 to {MAX_ROBOTS} robots (asked for {count})")
-    if os.geteuid() != 0:
-        raise LabError("the robot lab needs root (network namespaces, systemd-nspawn)")
-    for tool in ("systemd-nspawn", "debootstrap", "ip", "nsenter", "ssh", "ssh-keygen", "zstd", "tar"):
-        if shutil.which(tool) is None:
-            raise LabError(f"{tool} is not installed (bash scripts/dev.sh test installs the lab's packages)")
+    _preflight()
     teardown(lab_dir=lab_dir)
     lab_dir.mkdir(parents=True)
     (lab_dir / "cp").mkdir()
     root, _ = ensure_rootfs(lab_dir / "root", cache_dir=cache_dir, packages=packages)
-    import yaml
-
-    package = yaml.safe_load(base_spec.read_text(encoding="utf-8"))["robot"]["package"]
-    names = [f"robot{i + 1}" for i in range(count)]
-    addresses = _setup_network(names)
-    authorized = _keygen(lab_dir / "id_ed25519", "mapkeeper-lab-controller")
-    known: list[str] = []
-    procs: list[tuple[str, str, str, subprocess.Popen[bytes]]] = []
+    addresses = _setup_network(count)
+    _keygen(lab_dir / "id_ed25519", "mapkeeper-lab-controller")
+    (lab_dir / "known_hosts").write_text("", encoding="utf-8")
     t0 = time.monotonic()
-    for i, (name, addr) in enumerate(zip(names, addresses, strict=True)):
-        user = f"lab{i + 1}"
-        home = f"/home/{user}"
-        rdir = lab_dir / "robots" / name
-        rdir.mkdir(parents=True)
-        hostpub = _keygen(rdir / "ssh_host_ed25519_key", f"root@{name}")
-        known.append(f"{addr} {' '.join(hostpub.split()[:2])}")
-        (rdir / "authorized_keys").write_text(authorized + "\n", encoding="utf-8")
-        (rdir / "setup.sh").write_text(SETUP_SCRIPT, encoding="utf-8")
-        (rdir / "robot.env").write_text(f"ROBOT_USER={user}\nROBOT_HOME={home}\n", encoding="utf-8")
-        make_spec(base_spec, lab_dir / "specs" / f"{name}.yaml", name=name, user=user)
-        if workspace:
-            for rel, text in robot_package(package).items():
-                _write(rdir / "workspace" / "src" / package / rel, text)
-        log = (rdir / "console.log").open("wb")
-        proc = subprocess.Popen(
-            [
-                "systemd-nspawn",
-                "-D",
-                str(root),
-                "--boot",
-                "--volatile=overlay",
-                "--register=no",
-                "--keep-unit",
-                f"--network-namespace-path=/run/netns/{PREFIX}-{name}",
-                f"--machine={PREFIX}-{name}",
-                f"--hostname={name}",
-                "--console=read-only",
-                f"--bind-ro={rdir}:/mklab",
-            ],
-            stdin=subprocess.DEVNULL,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # outlives the caller on a crash; teardown finds it by name
-            preexec_fn=functools.partial(_enter_cgroups, f"{PREFIX}-{name}"),  # noqa: PLW1509
-        )
-        log.close()
-        _STARTED.append(proc)
-        procs.append((name, addr, user, proc))
-    (lab_dir / "known_hosts").write_text("\n".join(known) + "\n", encoding="utf-8")
-    robots: list[Robot] = []
+    starting = [
+        _start_robot(lab_dir, root, i, addr, base_spec, workspace=workspace) for i, addr in enumerate(addresses)
+    ]
     timeout_s = timeout_s if timeout_s is not None else 30.0 + 3.0 * count
-    deadline = t0 + timeout_s
-    for name, addr, user, proc in procs:
-        while True:
-            if proc.poll() is not None:
-                log_text = (lab_dir / "robots" / name / "console.log").read_text(errors="replace")[-3000:]
-                raise LabError(f"{name}: systemd-nspawn exited with {proc.returncode}:\n{log_text}")
-            probe = _run(
-                *_ssh_base(lab_dir),
-                f"{user}@{addr}",
-                "sudo",
-                "-n",
-                "true",
-                check=False,
-                quiet=True,
-            )
-            if probe.returncode == 0:
-                break
-            if time.monotonic() > deadline:
-                raise LabError(f"{name} did not answer over SSH within {timeout_s:.0f} s: {probe.stderr.strip()}")
-            time.sleep(0.1)
-        leaders = _children(proc.pid)
-        robots.append(
-            Robot(
-                name=name,
-                address=addr,
-                user=user,
-                home=f"/home/{user}",
-                spec=str(lab_dir / "specs" / f"{name}.yaml"),
-                nspawn_pid=proc.pid,
-                leader_pid=leaders[0] if leaders else 0,
-            )
-        )
+    robots = _await_robots(lab_dir, starting, t0 + timeout_s, timeout_s)
     boot_s = time.monotonic() - t0
     lab = Lab(
         dir=str(lab_dir),
@@ -684,14 +892,52 @@ def boot(
         robots=tuple(robots),
         boot_s=boot_s,
     )
-    _write_inventory(lab)
+    _write_inventory(lab, lab.robots, Path(lab.inventory))
     (lab_dir / "lab.json").write_text(json.dumps(asdict(lab), indent=2), encoding="utf-8")
     return lab
 
 
-def _write_inventory(lab: Lab) -> None:
-    """An Ansible inventory of the lab: group ``fleet`` with every robot, pinned host keys, the lab key."""
-    hosts = {r.name: {"ansible_host": r.address, "ansible_user": r.user, "mapkeeper_spec": r.spec} for r in lab.robots}
+def add_ros_robot(
+    lab: Lab,
+    prefix_tarball: Path,
+    *,
+    base_spec: Path = REPO / "specs" / "rosorin.yaml",
+    cache_dir: Path = CACHE_DIR,
+    timeout_s: float = 60.0,
+) -> tuple[Lab, Robot]:
+    """One more robot in a booted lab that runs the REAL ROS 2 Humble (TEST SCAFFOLDING).
+
+    Booted from :func:`ensure_ros_rootfs` (the lab tree, the prefix's Debian run-time packages and the
+    built prefix ``prefix_tarball`` at /opt/ros/humble): what a real robot has from apt, since the deploy
+    never installs ROS. Its spec says ``supervisor_backend: ros2`` (no ``--sim``) and the prefix's RMW,
+    and its package has a base.launch.py that runs the synthetic robot (:func:`robot_package`). It is
+    not in the lab's inventory (the fleet of simulated robots stays as it was) but in its own,
+    ``inventory-<name>.yml``, where it is the whole ``fleet``. Returns the lab with it and the robot.
+    """
+    if len(lab.robots) >= MAX_ROBOTS:
+        raise LabError(f"the lab has {MAX_ROBOTS} robots already")
+    _preflight()
+    lab_dir = Path(lab.dir)
+    index = len(lab.robots)
+    root, _ = ensure_ros_rootfs(lab_dir / f"root-ros{index + 1}", prefix_tarball, cache_dir=cache_dir)
+    address = _robot_netns(index)
+    t0 = time.monotonic()
+    starting = _start_robot(lab_dir, root, index, address, base_spec, workspace=True, real_ros=True)
+    (robot,) = _await_robots(lab_dir, [starting], t0 + timeout_s, timeout_s)
+    grown = replace(lab, robots=(*lab.robots, robot))
+    _write_inventory(grown, [robot], ros_inventory(grown, robot.name))
+    (lab_dir / "lab.json").write_text(json.dumps(asdict(grown), indent=2), encoding="utf-8")
+    return grown, robot
+
+
+def ros_inventory(lab: Lab, name: str) -> Path:
+    """The inventory of the real-ROS robot ``name`` added by :func:`add_ros_robot`."""
+    return Path(lab.dir) / f"inventory-{name}.yml"
+
+
+def _write_inventory(lab: Lab, robots: Sequence[Robot], path: Path) -> None:
+    """An Ansible inventory at ``path``: group ``fleet`` with ``robots``, pinned host keys, the lab key."""
+    hosts = {r.name: {"ansible_host": r.address, "ansible_user": r.user, "mapkeeper_spec": r.spec} for r in robots}
     inventory = {
         "all": {
             "children": {
@@ -708,7 +954,7 @@ def _write_inventory(lab: Lab) -> None:
             }
         }
     }
-    Path(lab.inventory).write_text(json.dumps(inventory, indent=2) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(inventory, indent=2) + "\n", encoding="utf-8")
 
 
 def load_lab(lab_dir: Path = LAB_DIR) -> Lab:

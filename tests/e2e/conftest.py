@@ -90,9 +90,11 @@ class LabControl:
         limit: str | None = None,
         extra: dict[str, str] | None = None,
         check: bool = False,
+        inventory: Path | None = None,
     ) -> PlayResult:
-        """Run ``playbooks/<playbook>`` against the lab's inventory; never raises on failure."""
-        argv = [str(Path(sys.executable).parent / "ansible-playbook"), "-i", self.lab.inventory, playbook]
+        """Run ``playbooks/<playbook>`` against the lab's inventory (or ``inventory``); never raises on failure."""
+        argv = [str(Path(sys.executable).parent / "ansible-playbook"), "-i", str(inventory or self.lab.inventory)]
+        argv.append(playbook)
         if limit:
             argv += ["-l", limit]
         for k, v in (extra or {}).items():
