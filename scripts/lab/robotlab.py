@@ -458,21 +458,32 @@ def ensure_rootfs(dest: Path, *, cache_dir: Path = CACHE_DIR, packages: Sequence
         t0 = time.monotonic()
         _run("debootstrap", "--variant=minbase", f"--include={','.join(packages)}", SUITE, str(work), mirror)
         _customise(work)
-        tmp = tarball.with_suffix(".tmp")
-        _run("tar", "-C", str(work), "--numeric-owner", "--xattrs", "-I", "zstd -T0 -3", "-cf", str(tmp), ".")
-        tmp.rename(tarball)
+        _cache_tree(work, tarball)
         shutil.rmtree(work, ignore_errors=True)
         _log(f"root tree cached in {tarball} ({time.monotonic() - t0:.0f} s)")
-    os.utime(tarball)  # last use: the least recently used trees beyond KEEP_TREES are removed
-    trees = sorted(cache_dir.glob(f"rootfs-{SUITE}-*.tar.zst"), key=lambda t: t.stat().st_mtime, reverse=True)
-    for old in trees[KEEP_TREES:]:
+    _restore_tree(tarball, dest, KEEP_TREES)
+    _add_fake_ros(dest)
+    return dest, built
+
+
+def _cache_tree(work: Path, tarball: Path) -> None:
+    """Write the tree ``work`` as the zstd tarball ``tarball`` (atomically: a crash leaves no half tarball)."""
+    tmp = tarball.with_suffix(".tmp")
+    _run("tar", "-C", str(work), "--numeric-owner", "--xattrs", "-I", "zstd -T0 -3", "-cf", str(tmp), ".")
+    tmp.rename(tarball)
+
+
+def _restore_tree(tarball: Path, dest: Path, keep: int) -> None:
+    """Unpack a cached tree into a fresh ``dest``; of the trees of its kind, the ``keep`` used last are kept."""
+    os.utime(tarball)  # last use: the least recently used trees beyond ``keep`` are removed
+    kind = tarball.name.split("-", 1)[0]
+    trees = sorted(tarball.parent.glob(f"{kind}-{SUITE}-*.tar.zst"), key=lambda t: t.stat().st_mtime, reverse=True)
+    for old in trees[keep:]:
         old.unlink()
     if dest.exists():
         shutil.rmtree(dest)
     dest.mkdir(parents=True)
     _run("tar", "-C", str(dest), "--numeric-owner", "--xattrs", "-I", "zstd -T0", "-xf", str(tarball))
-    _add_fake_ros(dest)
-    return dest, built
 
 
 # ------------------------------------------------------------------------------ the real-ROS tree
@@ -556,20 +567,11 @@ def ensure_ros_rootfs(dest: Path, prefix_tarball: Path, *, cache_dir: Path = CAC
         _remove_fake_ros(work)
         try:
             _chroot_apt(work, packages)
-            tmp = tarball.with_suffix(".tmp")
-            _run("tar", "-C", str(work), "--numeric-owner", "--xattrs", "-I", "zstd -T0 -3", "-cf", str(tmp), ".")
-            tmp.rename(tarball)
+            _cache_tree(work, tarball)
         finally:
             shutil.rmtree(work, ignore_errors=True)
         _log(f"real-ROS robot tree cached in {tarball} ({time.monotonic() - t0:.0f} s)")
-    os.utime(tarball)
-    trees = sorted(cache_dir.glob(f"rostree-{SUITE}-*.tar.zst"), key=lambda t: t.stat().st_mtime, reverse=True)
-    for old in trees[KEEP_ROS_TREES:]:
-        old.unlink()
-    if dest.exists():
-        shutil.rmtree(dest)
-    dest.mkdir(parents=True)
-    _run("tar", "-C", str(dest), "--numeric-owner", "--xattrs", "-I", "zstd -T0", "-xf", str(tarball))
+    _restore_tree(tarball, dest, KEEP_ROS_TREES)
     prefix = dest / ROS_PREFIX_IN_TREE
     prefix.mkdir(parents=True, exist_ok=True)
     _run("tar", "-C", str(prefix), "--numeric-owner", "-I", "zstd -T0", "-xf", str(prefix_tarball))

@@ -28,7 +28,7 @@ import json
 import shlex
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,7 +43,6 @@ from tests.helpers import IN_CI, REPO, need, need_root
 RENDER_CACHE = REPO / ".cache" / "playbooks" / "render"
 ROSBUILD = REPO / "scripts" / "ros" / "rosbuild.py"
 UP_S = 180.0  # the deployed stack coming up on a loaded two-core machine (measured: about 5 s)
-ROS2_CLI = "--no-daemon --spin-time 3"  # no ros2 daemon left behind; 3 s to discover the robot's nodes
 
 
 @pytest.fixture(scope="session")
@@ -126,7 +125,7 @@ def _units(resolved: dict[str, Any]) -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def real(prefix_tarball: Path, lab: LabControl) -> RealRobot:
+def real(prefix_tarball: Path, lab: LabControl) -> Iterator[RealRobot]:
     """The real-ROS robot added to the session's lab and deployed with deploy.yml; navigation up."""
     t0 = time.monotonic()
     try:
@@ -146,10 +145,24 @@ def real(prefix_tarball: Path, lab: LabControl) -> RealRobot:
         return None if "success=True" in r.stdout else (r.stdout + r.stderr)[-500:]
 
     found.up_s = _until("Nav2's lifecycle manager active", nav_active, UP_S)
+    # The CLI's graph queries go to a ros2 daemon in the robot: without one each command spins twice for
+    # discovery (ros2cli/node/direct.py DirectNode, for NodeStrategy and again for the call), seconds a call.
+    # It is stopped after the tests: the container's shutdown would wait for it (it is in none of its units).
+    started = found.ros2("daemon start")
+    assert started.returncode == 0, started.stdout + started.stderr
+
+    def listed() -> str | None:
+        nodes = found.ros2("node list").stdout.split()
+        return None if {"/slam_toolbox", f"/{manager}"} <= set(nodes) else f"ros2 node list: {nodes}"
+
+    _until("the ros2 daemon listing slam_toolbox and Nav2", listed, 60.0)
     print(
         f"\nreal-ROS robot: booted in {added_s:.1f} s, deployed in {deploy_s:.1f} s, Nav2 active {found.up_s:.1f} s on"
     )
-    return found
+    try:
+        yield found
+    finally:
+        found.ros2("daemon stop")
 
 
 def _nav2_lifecycle(real: RealRobot) -> dict[str, Any]:
@@ -192,7 +205,7 @@ def test_slam_toolbox_runs_with_the_rendered_parameters(real: RealRobot) -> None
     rendered = yaml.safe_load(real.lab.out(real.name, f"cat {slam_yaml}"))["slam_toolbox"]["ros__parameters"]
     # nav.launch.py passes the kept-map parameters after slam.yaml (rendered from slam.kept_map_parameters)
     expected = {**rendered, **{k: v["value"] for k, v in resolved["spec"]["slam"]["kept_map_parameters"].items()}}
-    dump = real.ros2(f"param dump {ROS2_CLI} /slam_toolbox")
+    dump = real.ros2("param dump /slam_toolbox")
     assert dump.returncode == 0, dump.stdout + dump.stderr
     declared = yaml.safe_load(dump.stdout)["/slam_toolbox"]["ros__parameters"]
     # stack_size_to_use is read by main() on a temporary node and never declared on the running one
@@ -206,7 +219,7 @@ def test_slam_toolbox_runs_with_the_rendered_parameters(real: RealRobot) -> None
     }
     assert wrong == {}, wrong
     # max_laser_range is declared at the first scan (src/laser_utils.cpp:145): the synthetic base's scans arrive
-    got = real.ros2(f"param get {ROS2_CLI} /slam_toolbox max_laser_range")
+    got = real.ros2("param get /slam_toolbox max_laser_range")
     assert got.stdout.strip() == f"Double value is: {expected['max_laser_range']}", got.stdout + got.stderr
 
 
@@ -228,9 +241,9 @@ def test_the_supervisor_runs_the_rclpy_backend_against_the_real_node(real: RealR
 
 def test_navigation_comes_up_every_nav2_lifecycle_node_active(real: RealRobot) -> None:
     nav2 = _nav2_lifecycle(real)
-    names = real.ros2(f"param get {ROS2_CLI} /{nav2['manager']} node_names")
+    names = real.ros2(f"param get /{nav2['manager']} node_names")
     assert names.stdout.strip() == f"String values are: {nav2['node_names']}", names.stdout + names.stderr
-    states = real.ros2(f"lifecycle get {ROS2_CLI}")
+    states = real.ros2("lifecycle get")
     assert states.returncode == 0, states.stdout + states.stderr
     got = dict(line.split(": ", 1) for line in states.stdout.splitlines() if ": " in line)
     # the managed servers, and the costmaps in the controller's and the planner's processes
