@@ -5,6 +5,7 @@ part of the product. Run as root on Debian 12 (FIELD_NOTES.md, "Test setups that
 
     python3 scripts/lab/robotlab.py rootfs            build or restore the cached root tree
     python3 scripts/lab/robotlab.py up --robots 5     boot five robots (up to 20), print where their inventory is
+    python3 scripts/lab/robotlab.py up --real-ros     one robot, and one more running the real ROS 2 prefix
     python3 scripts/lab/robotlab.py ssh NAME [CMD]    a shell on a robot (pinned host key)
     python3 scripts/lab/robotlab.py down              tear everything down (safe to rerun after a crash)
 
@@ -27,6 +28,13 @@ through --system-site-packages, like the robots' distro packages), cached as a z
 /var/cache/mapkeeper-lab/ and restored in about a second. It also carries a FAKE ROS 2 install
 (/opt/ros/humble: setup.bash and a ``ros2`` that only sleeps) so the navigation units have something
 to run; it is clearly marked and lives only in this test tree.
+
+A robot with the REAL ROS 2 (:func:`add_ros_robot`, issue 11.6) joins a booted lab from a tree of its
+own: the lab's tree plus the prefix's Debian run-time packages (scripts/ros/runtime-debs.txt) and
+Debian's colcon, apt-get installed from the same mirror and cached as /var/cache/mapkeeper-lab/rostree-*,
+with the prefix scripts/ros/rosbuild.py built unpacked at /opt/ros/humble. Real robots get ROS 2 from
+apt; the deploy never installs ROS on a robot, only this lab scaffolding does. Its spec has the rclpy
+backend and CycloneDDS; its package's base.launch.py runs the synthetic robot of tests/ros/drive.py.
 """
 
 from __future__ import annotations
@@ -57,6 +65,7 @@ __all__ = [
     "Robot",
     "add_ros_robot",
     "boot",
+    "built_prefix_tarball",
     "controller_argv",
     "ensure_rootfs",
     "ensure_ros_rootfs",
@@ -522,6 +531,21 @@ def ros_packages() -> list[str]:
     rb = _rosbuild()
     colcon = {name for name in rb.apt_packages() if "colcon" in name}
     return sorted(set(rb.read_runtime_debs()) | colcon)
+
+
+def built_prefix_tarball() -> Path:
+    """The cached tarball of the ROS 2 prefix for the current sources and patches (scripts/ros/rosbuild.py).
+
+    LabError when it cannot be built here (no ../shared/ros-humble) or is not built yet.
+    """
+    rb = _rosbuild()
+    try:
+        tarball: Path = rb.cached_tarball(rb.cache_key(rb.verified_source_sha()))
+    except rb.BuildError as exc:
+        raise LabError(f"no ROS 2 prefix can be built here: {exc}") from None
+    if not tarball.is_file():
+        raise LabError(f"no built ROS 2 prefix {tarball}: `sudo python3 {rb.__file__} ensure` builds it (about 20 min)")
+    return tarball
 
 
 def _chroot_apt(root: Path, packages: Sequence[str]) -> None:
@@ -1164,6 +1188,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     rf = sub.add_parser("rootfs", help="build (when absent) and restore the cached root tree; print timings")
     up = sub.add_parser("up", help="boot robots (tears down a leftover lab first)")
     up.add_argument("--robots", type=int, default=1, help=f"how many (1 to {MAX_ROBOTS})")
+    up.add_argument(
+        "--real-ros",
+        action="store_true",
+        help="and one more running the real ROS 2 prefix (needs it built)",
+    )
     for sp in (rf, up):
         sp.add_argument("--package", action="append", default=[], help="one more Debian package in the root tree")
     sh = sub.add_parser("ssh", help="ssh to a booted robot through the hub namespace")
@@ -1189,11 +1218,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"root tree {'built and ' if built else ''}restored in {took:.1f} s ({size} MB)")
         elif args.cmd == "up":
             with exclusive(wait_s=args.wait):
+                tarball = built_prefix_tarball() if args.real_ros else None
                 lab = boot(args.robots, packages=[*PACKAGES, *args.package])
+                if tarball is not None:
+                    lab, real = add_ros_robot(lab, tarball)
             print(f"{len(lab.robots)} robots answered over SSH {lab.boot_s:.2f} s after the first nspawn started")
             for r in lab.robots:
-                print(f"  {r.name} {r.user}@{r.address} spec {r.spec}")
+                print(f"  {r.name} {r.user}@{r.address} spec {r.spec}{' (real ROS 2)' if r.real_ros else ''}")
             print(f"inventory: {lab.inventory}")
+            if tarball is not None:
+                print(f"inventory of {real.name}, the real-ROS robot: {ros_inventory(lab, real.name)}")
         elif args.cmd == "ssh":
             lab = load_lab()
             r = lab.robot(args.name)

@@ -38,7 +38,7 @@ import yaml
 
 from scripts.lab import robotlab
 from tests.e2e.conftest import LabControl, PlayResult
-from tests.helpers import IN_CI, REPO, need, need_root
+from tests.helpers import IN_CI, REPO, need_root
 
 RENDER_CACHE = REPO / ".cache" / "playbooks" / "render"
 ROSBUILD = REPO / "scripts" / "ros" / "rosbuild.py"
@@ -53,21 +53,16 @@ def prefix_tarball() -> Path:
     (about 20 minutes cold on two cores), so this stage does not depend on `dev.sh ros` running first.
     """
     need_root()
-    from scripts.ros import rosbuild
-
     try:
-        key = rosbuild.cache_key(rosbuild.verified_source_sha())
-    except rosbuild.BuildError as exc:
-        need(False, f"the ROS 2 prefix cannot be built here: {exc}")
-    tarball: Path = rosbuild.cached_tarball(key)
-    if not tarball.is_file():
+        return robotlab.built_prefix_tarball()
+    except robotlab.LabError as exc:
         if not IN_CI:
-            pytest.skip(f"no built ROS 2 prefix ({tarball}): `sudo python3 {ROSBUILD} ensure` builds it")
-        proc = subprocess.run(
-            ["/usr/bin/python3", str(ROSBUILD), "ensure"], capture_output=True, text=True, timeout=3600, check=False
-        )
-        assert proc.returncode == 0 and tarball.is_file(), f"rosbuild.py ensure: {proc.stderr[-4000:]}"
-    return tarball
+            pytest.skip(str(exc))
+    proc = subprocess.run(
+        ["/usr/bin/python3", str(ROSBUILD), "ensure"], capture_output=True, text=True, timeout=3600, check=False
+    )
+    assert proc.returncode == 0, f"rosbuild.py ensure: {proc.stderr[-4000:]}"
+    return robotlab.built_prefix_tarball()
 
 
 @dataclass
