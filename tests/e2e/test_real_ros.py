@@ -114,6 +114,7 @@ def _until(what: str, check: Callable[[], str | None], timeout_s: float) -> floa
 
 
 def _units(resolved: dict[str, Any]) -> dict[str, str]:
+    """The base, navigation and supervisor units of the robot's spec, by role."""
     return {
         k: f"{v}.service" for k, v in resolved["spec"]["services"].items() if k in ("base", "navigation", "supervisor")
     }
@@ -183,15 +184,21 @@ def test_the_deploy_installs_and_starts_the_real_stack(real: RealRobot) -> None:
     for unit in (units["base"], units["navigation"]):
         start = lab.out(name, f"systemctl show {unit} -p ExecStart --value")
         assert "source /opt/ros/humble/setup.bash" in start, start
-    procs = lab.out(name, "ps -eo args")
+    procs = lab.out(name, "ps -e -ww -o args")
     assert "/opt/ros/humble/lib/slam_toolbox/map_and_localization_slam_toolbox_node" in procs, procs
     assert "/opt/ros/humble/lib/nav2_controller/controller_server" in procs, procs
     assert "-m rosorin_base.lab_base" in procs  # the robot's own base.launch.py, built by the deploy's colcon
     # every path the rendered launch files open is there
-    opens = real.resolved()["launch_opens"]
+    resolved = real.resolved()
+    opens = resolved["launch_opens"]
     assert opens and all(p.startswith(f"{real.robot.home}/ros2_ws/src/") for p in opens)
     for path in opens:
         lab.out(name, f"test -f {path}")
+    # and the running nodes read the deployed files: launch_ros hands a parameter file over as
+    # `--params-file PATH` (launch_ros/actions/node.py:437-440); the keepout one only with a mask (none here)
+    dest = {e["rel"]: e["dest"] for e in resolved["install"]}
+    for rel in ("config/slam.yaml", "config/nav2.yaml"):
+        assert f"--params-file {dest[rel]}" in procs, (rel, procs)
 
 
 def test_slam_toolbox_runs_with_the_rendered_parameters(real: RealRobot) -> None:
