@@ -243,4 +243,37 @@ class Stopped:
     """Shutdown finished: the runner may exit."""
 
 
+@dataclass(frozen=True)
+class GraphWait:
+    """Waiting for a graph_visualization message received after ``since`` and, when both stamps are known,
+    built at or after ``node_since`` (slam_toolbox's clock), until ``deadline``."""
+
+    since: float
+    deadline: float
+    what: str
+    node_since: float | None = None
+
+    def after(self, now: float) -> bool:
+        """Whether an event received at ``now`` came after the load returned.
+
+        Strictly after: an event with the load's own time was taken before the load's result, so it was
+        built on the graph the load replaced. The simulator's step makes its scan, pose and markers before
+        the runner acts on the step's first event (a restart noticed in the step that also publishes the
+        markers: its load returns at the step's time). The ROS 2 backend stamps a callback at receipt, and
+        rclpy's executor runs ready subscriptions before a ready client's response in one wait
+        (rclpy/executors.py 648-670), whose future the load's result is read after.
+        """
+        return now > self.since
+
+    def answers(self, ev: GraphMarkers) -> bool:
+        """Whether ``ev`` was built after what is waited for.
+
+        The stamp test is not strict: while /clock stands still (a paused replay) node_->now() is the
+        newest /clock, which a scan's stamp can equal, and every later message carries that same stamp.
+        """
+        if not self.after(ev.now):
+            return False
+        return self.node_since is None or ev.stamp is None or ev.stamp >= self.node_since
+
+
 Action = SetMode | LoadGraph | Save | RememberPose | PublishStatus | Ready | Log | Stopped

@@ -52,6 +52,7 @@ from mapkeeper.components.messages import (
     DriverState,
     Event,
     GraphMarkers,
+    GraphWait,
     LoadGraph,
     LoadResult,
     Log,
@@ -96,39 +97,6 @@ class _LastSave:
     detail: str
 
 
-@dataclass(frozen=True)
-class _GraphWait:
-    """Waiting for a graph_visualization message received after ``since`` and, when both stamps are known,
-    built at or after ``node_since`` (slam_toolbox's clock), until ``deadline``."""
-
-    since: float
-    deadline: float
-    what: str
-    node_since: float | None = None
-
-    def after(self, now: float) -> bool:
-        """Whether an event received at ``now`` came after the load returned.
-
-        Strictly after: an event with the load's own time was taken before the load's result, so it was
-        built on the graph the load replaced. The simulator's step makes its scan, pose and markers before
-        the runner acts on the step's first event (a restart noticed in the step that also publishes the
-        markers: its load returns at the step's time). The ROS 2 backend stamps a callback at receipt, and
-        rclpy's executor runs ready subscriptions before a ready client's response in one wait
-        (rclpy/executors.py 648-670), whose future the load's result is read after.
-        """
-        return now > self.since
-
-    def answers(self, ev: GraphMarkers) -> bool:
-        """Whether ``ev`` was built after what is waited for.
-
-        The stamp test is not strict: while /clock stands still (a paused replay) node_->now() is the
-        newest /clock, which a scan's stamp can equal, and every later message carries that same stamp.
-        """
-        if not self.after(ev.now):
-            return False
-        return self.node_since is None or ev.stamp is None or ev.stamp >= self.node_since
-
-
 @dataclass
 class Supervisor:
     """The state machine. Feed every event to :meth:`handle`; execute the actions it returns in order."""
@@ -162,7 +130,7 @@ class Supervisor:
     _reload: bool = False
     """Load with deserialize_map even in seed order (after a restart)."""
     _graph_busy: bool = False
-    _graph_wait: _GraphWait | None = None
+    _graph_wait: GraphWait | None = None
     _graph_retry_at: float = math.inf
     _graph_nodes: int | None = None
     _last_confirmed: Pose | None = None
@@ -339,7 +307,7 @@ class Supervisor:
             out.append(LoadGraph(self._kept_graph, self._start_pose))
         else:
             # the node loaded map_file_name at launch: any message it builds from now on shows that graph
-            self._graph_wait = _GraphWait(now, now + self.policy.graph_wait_s, "the graph loaded at launch")
+            self._graph_wait = GraphWait(now, now + self.policy.graph_wait_s, "the graph loaded at launch")
 
     def _on_load_result(self, ev: LoadResult, out: list[Action]) -> None:
         if not self._graph_busy:
@@ -347,7 +315,7 @@ class Supervisor:
         if not ev.ok:
             self._graph_failed(ev.now, ev.error, out)
             return
-        self._graph_wait = _GraphWait(ev.now, ev.now + self.policy.graph_wait_s, "the load", ev.node_time)
+        self._graph_wait = GraphWait(ev.now, ev.now + self.policy.graph_wait_s, "the load", ev.node_time)
 
     def _on_markers(self, ev: GraphMarkers, out: list[Action]) -> None:
         if self._graph_nodes != ev.nodes:
