@@ -162,11 +162,14 @@ def test_logs_go_to_the_journal_only_when_journal_stream_says_so(monkeypatch: py
 def test_no_watchdog_gap_longer_than_half_watchdogsec_across_a_slow_load(
     tmp_path: Path, maps_dir: Path, notify_socket: tuple[socket.socket, Path]
 ) -> None:
-    """Issue 10.7: a load is a lock wait, a slow deserialize and the wait for the graph markers (3 + 3 + up to
+    """Issue 10.7: a load is a lock wait, a slow deserialize and the wait for the graph markers (5 + 5 + up to
     5 s here, up to 10 + 5 + 12 s on a robot) against WatchdogSec; the longest gap between two WATCHDOG=1
-    must stay at most half of WatchdogSec. The slow load is the reload after slam_toolbox respawned."""
+    must stay at most half of WatchdogSec. The slow load is the reload after slam_toolbox respawned.
+
+    WatchdogSec 8 s here (kicks every 2 s, 4 s allowed) with each stall longer than the 4 s allowed, so a
+    path without keepalives fails while a loaded machine's late timer turn (seen: over 1 s late) does not."""
     s, path = notify_socket
-    usec = 4_000_000
+    usec = 8_000_000
     limit = usec / 1e6 / 2.0
     spec = write_spec(tmp_path, maps_dir)
     p = SimProcess(
@@ -175,21 +178,21 @@ def test_no_watchdog_gap_longer_than_half_watchdogsec_across_a_slow_load(
     grams = Datagrams(s)
     try:
         p.wait_status(lambda st: st["mapping"] is True, "mapping after boot")
-        p.run("stall-deserialize 3", "kill-slam")
+        p.run("stall-deserialize 5", "kill-slam")
         p.wait_status(lambda st: st["state"] == "slam_toolbox gone", "the node gone")
         other = store_of(maps_dir)  # a restore holding the store lock while the new node comes up
         held = contextlib.ExitStack()
         held.enter_context(other.lock("test: a restore"))
         t0 = time.monotonic()
-        threading.Timer(3.0, held.close).start()
+        threading.Timer(5.0, held.close).start()
         p.cmd("start-slam")
         p.wait_status(lambda st: st["mapping"] is True and st["slam_restarts"] == 1, "mapping on the new node")
         t1 = time.monotonic()
-        kicks = grams.kicks(t0 - 1.0, t1)
+        kicks = grams.kicks(t0 - limit, t1)
     finally:
         grams.close()
         p.close()
-    assert t1 - t0 > 6.0, f"the load was not slow ({t1 - t0:.1f} s): the test would prove nothing"
+    assert t1 - t0 > 10.0, f"the load was not slow ({t1 - t0:.1f} s): the test would prove nothing"
     gaps = [b - a for a, b in itertools.pairwise(kicks)]
     worst = max(gaps)
     print(f"MEASURED watchdog_max_gap_s {worst:.3f} over a {t1 - t0:.1f} s load, WatchdogSec {usec / 1e6:g} s")
