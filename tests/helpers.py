@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import shutil
 import subprocess
@@ -132,3 +134,16 @@ def run_cli_into_closed_pipe(
     finally:
         os.close(write_end)
     return CliResult(proc.returncode, "", proc.stderr)
+
+
+def run_cli_here(args: list[str]) -> tuple[int, str, str]:
+    """``mapkeeper.cli.main(args)`` in this process: (exit code, stdout, stderr); argparse's exit included."""
+    from mapkeeper.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(args)
+        except SystemExit as exc:  # argparse's --help / --version
+            code = int(exc.code or 0)
+    return code, out.getvalue(), err.getvalue()

@@ -9,7 +9,6 @@ each child starts warm: a fork costs milliseconds, a cold import of the CLI's mo
 from __future__ import annotations
 
 import contextlib
-import io
 import os
 import pickle
 import resource
@@ -23,25 +22,14 @@ from typing import TypeVar
 
 import pytest
 
+from tests.helpers import run_cli_here
+
 __all__ = ["ADDRESS_SPACE_EXTRA", "in_child", "print_cases", "run_cli_here"]
 
 ADDRESS_SPACE_EXTRA = 3 << 30
 """A case may map 3 GiB beyond what the test process already has."""
 
 T = TypeVar("T")
-
-
-def run_cli_here(args: list[str]) -> tuple[int, str, str]:
-    """``mapkeeper.cli.main(args)`` in this process: (exit code, stdout, stderr); argparse's exit included."""
-    from mapkeeper.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(args)
-        except SystemExit as exc:  # argparse's --help / --version
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
 
 
 def _limit_memory() -> None:

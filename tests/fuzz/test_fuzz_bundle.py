@@ -35,7 +35,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from tests.fuzz.forked import in_child
+from tests.fuzz.forked import in_child, run_cli_here
 from tests.store.bundlekit import exported, snapshot_tree
 from tests.store.storekit import ORIGINAL, fake_systemctl, make_store, write_first_map, write_spec
 
@@ -89,18 +89,6 @@ def base() -> Iterator[Base]:
 # --- one case ------------------------------------------------------------------------------------
 
 
-def _cli(args: list[str]) -> tuple[int, str, str]:
-    from mapkeeper.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(args)
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
-
-
 def kept_whole(maps: Path) -> bool:
     """The kept map is whole, judged without the store's code (see the module docstring)."""
     current = maps / ".mapkeeper" / "current"
@@ -139,7 +127,7 @@ def _case(base: Base, target: str, bundle: bytes, mutate: Any) -> list[tuple[str
         before = snapshot_tree(maps, outside)
         os.environ["MAPKEEPER_SYSTEMCTL"] = str(base.systemctl)
         args = ["maps", "import", str(t / "b.tar"), "--spec", str(base.spec), "--maps-dir", str(maps)]
-        code, _, err = _cli([*args, *(["--replace"] if target == "keeping" else [])])
+        code, _, err = run_cli_here([*args, *(["--replace"] if target == "keeping" else [])])
         assert code in (0, 1, 2), (code, err)
         assert "Traceback" not in err, err
         if code == 2:
@@ -149,7 +137,9 @@ def _case(base: Base, target: str, bundle: bytes, mutate: Any) -> list[tuple[str
             assert snapshot_tree(maps, outside) == before, "a failed import changed something"
         assert snapshot_tree(outside) == {k: v for k, v in before.items() if k.startswith(str(outside))}
         assert secret.read_bytes() == b"private\n"
-        vcode, vout, verr = _cli(["maps", "verify", "--spec", str(base.spec), "--maps-dir", str(maps), "--json"])
+        vcode, vout, verr = run_cli_here(
+            ["maps", "verify", "--spec", str(base.spec), "--maps-dir", str(maps), "--json"]
+        )
         assert vcode in (0, 1) and "Traceback" not in verr, (vcode, verr)
         doc = json.loads(vout)
         has_versions = bool(doc["versions"])

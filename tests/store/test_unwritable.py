@@ -7,8 +7,6 @@ mount, the not-writable case drops to another uid with setpriv, the full case a 
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import pickle
 import shutil
@@ -21,7 +19,7 @@ import pytest
 
 from mapkeeper.errors import StoreError
 from mapkeeper.store import MapStore, StoreDiskFull, StoreNotWritable, export_store
-from tests.helpers import CliResult, need_root, need_tool, run_cli
+from tests.helpers import CliResult, need_root, need_tool, run_cli, run_cli_here
 from tests.store.bundlekit import snapshot_tree
 from tests.store.storekit import (
     ORIGINAL,
@@ -163,7 +161,7 @@ def _as_other_user(*args: str | Path, env: dict[str, str]) -> CliResult:
             os.setuid(OTHER_UID)
             os.environ.update(env)
             os.environ.pop("MAPKEEPER_SPEC", None)
-            code, out, err = _cli([str(a) for a in args])
+            code, out, err = run_cli_here([str(a) for a in args])
         except BaseException:
             import traceback
 
@@ -178,18 +176,6 @@ def _as_other_user(*args: str | Path, env: dict[str, str]) -> CliResult:
     os.waitpid(pid, 0)
     code, out, err = pickle.loads(data)
     return CliResult(code, out, err)
-
-
-def _cli(args: list[str]) -> tuple[int, str, str]:
-    from mapkeeper.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(args)
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
 
 
 def test_a_folder_the_user_may_not_write_refuses_every_writer_in_one_line(not_writable: Folder) -> None:
